@@ -164,19 +164,19 @@ def ins_bias_nuisance(model: str, sigma_deg: float, walk_deg_per_sqrt_s: float, 
     'strip': one offset per strip, ``N(0, sigma^2)`` per axis. 'random-walk': one state per image with
     ``Cov(b_i, b_j) = sigma^2 + q^2 (min(t_i, t_j) - t0)`` per axis (start spread sigma at t0, q the walk).
     """
+    from iso.insbias import bias_kernel
+
     time_s = np.asarray(time_s, dtype=float)
     n = len(time_s)
-    s2, q2 = np.radians(sigma_deg) ** 2, np.radians(walk_deg_per_sqrt_s) ** 2
-    if model == "none" or (s2 == 0.0 and q2 == 0.0):
+    s_rad, q_rad = np.radians(sigma_deg), np.radians(walk_deg_per_sqrt_s)
+    if model == "none" or (s_rad == 0.0 and q_rad == 0.0):
         return None, None
-    if model == "strip":
+    if model == "strip":  # one state per strip rather than per image: the same kernel, fewer states
         names, which = np.unique(np.asarray(strip).astype(str), return_inverse=True)
-        cov_t = s2 * np.eye(len(names))
-    elif model == "random-walk":
-        which = np.arange(n)
-        cov_t = s2 + q2 * (np.minimum.outer(time_s, time_s) - t0_s)
+        cov_t = bias_kernel("strip", s_rad, q_rad, np.zeros(len(names)), names, 0.0)
     else:
-        raise InputError(f"unknown attitude bias model {model!r}")
+        which = np.arange(n)
+        cov_t = bias_kernel(model, s_rad, q_rad, time_s, strip, t0_s)
     gain = np.zeros((n, 3, 3 * len(cov_t)))
     for i, k in enumerate(which):
         gain[i, :, 3 * k:3 * k + 3] = np.eye(3)
@@ -404,6 +404,15 @@ def lever_arm_two_step(R_b2l, C_l, X_gnss_l, cov_centre_l, cov_gnss_l, cov_ins_b
     return LeverArmEstimate(dl, cov, res, float(np.sqrt(chi2 / max(dof, 1))), dof)
 
 
+def combine_with_prior(x, cov, prior, sigma_prior):
+    """The estimate ``x`` (covariance ``cov``) combined with an independent prior ``prior`` of ``sigma_prior``
+    per axis (information-weighted mean); returns the combined value and covariance."""
+    info_prior = np.eye(3) / float(sigma_prior) ** 2
+    info = np.linalg.inv(cov)
+    cov_out = np.linalg.inv(info + info_prior)
+    return cov_out @ (info @ np.asarray(x, float) + info_prior @ np.asarray(prior, float)), 0.5 * (cov_out + cov_out.T)
+
+
 # ---------------------------------------------------------------------------------------------------- block
 ESTIMATORS = ("rigorous", "small-angle")
 LEVER_ARM_MODES = ("auto", "estimate", "mount")
@@ -414,7 +423,8 @@ class DirectCalibration:
     """The whole direct method on a block: resections, both boresight estimators, the lever arm used.
 
     ``boresight`` is the estimator named by ``estimator``; the other one is kept for comparison. ``lever_arm_m``
-    and ``lever_arm_cov_m2`` are the two-step estimate (``lever_arm_source = 'estimated'``) or the mount's value
+    and ``lever_arm_cov_m2`` are the two-step estimate (``lever_arm_source = 'estimated'``), that estimate combined
+    with the mount's prior (``'combined'``; the two-step estimate alone stays in ``lever_arm``) or the mount's value
     (``'mount'``, covariance from its sigma).
     """
 
@@ -489,8 +499,9 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
     Resects every image of that camera (:func:`iso.resection.resect_block`; skipped images are listed in
     ``result.resections.skipped``), then estimates the boresight by the paper's small-angle least squares (unit
     weights unless ``small_angle_weighted``) and by rigorous rotation averaging, ``estimator`` choosing the result.
-    ``lever_arm``: 'estimate' (two-step), 'mount' (keep the project's value), 'auto' (estimate unless the mount
-    says the lever arm is known, ``lever_arm_sigma_m == 0``).
+    ``lever_arm``: 'estimate' (two-step alone), 'mount' (keep the project's value), 'auto' (the two-step
+    estimate combined with the mount's value as a prior of ``lever_arm_sigma_m`` per axis, so a surveyed lever arm
+    is not replaced by the resections' far weaker one; the mount's value when that sigma is 0).
     """
     from iso.resection import MAX_SIGMA_ROT_DEG, resect_block
 
@@ -526,7 +537,8 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
         ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
     small = boresight_small_angle(pairs, M, weighted=small_angle_weighted)
     rigorous = boresight_rigorous(pairs, M)
-    estimate_lever = lever_arm == "estimate" or (lever_arm == "auto" and cfg.mount.lever_arm_sigma_m > 0)
+    sigma_lever = cfg.mount.lever_arm_sigma_m
+    estimate_lever = lever_arm == "estimate" or (lever_arm == "auto" and sigma_lever > 0)
     lever = None
     if estimate_lever:
         gain_c, cov_c = _gcp_coupling(res.resections, rotation=False)
@@ -536,6 +548,9 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
             np.einsum("na,ab->nab", imgs.sigma_position_m[idx] ** 2, np.eye(3)), pairs.cov_ins_body,
             gain_gcp=gain_c, cov_gcp=cov_c, ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
         lever_m, lever_cov, source = lever.lever_arm_m, lever.cov_m2, "estimated"
+        if lever_arm == "auto":
+            lever_m, lever_cov = combine_with_prior(lever_m, lever_cov, cfg.mount.lever_arm_m, sigma_lever)
+            source = "combined"
     else:
         lever_m, lever_cov, source = cfg.mount.lever_arm_m, cfg.mount.lever_arm_sigma_m ** 2 * np.eye(3), "mount"
     return DirectCalibration(camera, res, pairs, small, rigorous, estimator, lever, np.array(lever_m),

@@ -45,9 +45,8 @@ _JAC_STEP_DEG = 1e-4
 
 @dataclass(frozen=True)
 class AttitudeBias:
-    """The declared INS attitude-bias model (FORMAT.md ``[gnss_ins].attitude_bias``) as a covariance between
-    images, per body axis: 'strip' ``sigma^2`` within a strip and 0 across; 'random-walk'
-    ``sigma^2 + q^2 (min(t_i, t_j) - t0)`` (start spread sigma at the first exposure t0, walk q). Radians."""
+    """The declared INS attitude-bias model (FORMAT.md ``[gnss_ins].attitude_bias``) of a flight: its kernel
+    between images is :func:`iso.insbias.bias_kernel`, the walk starting at the flight's first exposure. Radians."""
 
     model: str
     sigma_rad: float
@@ -57,12 +56,11 @@ class AttitudeBias:
 
     def kernel(self, idx) -> np.ndarray:
         """(k, k) per-axis bias covariance (rad^2) between the images ``idx``."""
+        from iso.insbias import bias_kernel
+
         idx = np.asarray(idx, dtype=np.int64)
-        if self.model == "strip":
-            s = self.strip[idx]
-            return self.sigma_rad**2 * (s[:, None] == s[None, :])
-        t = self.time_s[idx] - float(np.min(self.time_s))
-        return self.sigma_rad**2 + self.walk_rad_per_sqrt_s**2 * np.minimum.outer(t, t)
+        return bias_kernel(self.model, self.sigma_rad, self.walk_rad_per_sqrt_s, self.time_s[idx], self.strip[idx],
+                           float(np.min(self.time_s)))
 
     @classmethod
     def from_settings(cls, gnss_ins, time_s, strip) -> "AttitudeBias | None":

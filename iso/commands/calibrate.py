@@ -47,7 +47,8 @@ def _direct_arguments(group) -> None:
                             "as the paper)")
     group.add_argument("--lever-arm", choices=("auto", "estimate", "mount"), default="auto",
                        help="direct: estimate the lever arm from the resection centres (two-step), keep the "
-                            "mount's, or auto: estimate unless the mount's lever_arm_sigma_m is 0")
+                            "mount's, or auto (default): the two-step estimate combined with the mount's value and "
+                            "its lever_arm_sigma_m (the mount's value when that sigma is 0)")
     group.add_argument("--max-resection-sigma-deg", type=float, default=None, metavar="DEG",
                        help="direct: skip images whose resection rotation sigma exceeds this (default 1)")
 

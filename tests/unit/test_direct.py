@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from iso.direct import (
-    P_PAPER, RotationPairs, boresight_rigorous, boresight_small_angle, calibrate_direct, ins_bias_nuisance,
+    P_PAPER, RotationPairs, boresight_rigorous, boresight_small_angle, calibrate_direct, combine_with_prior,
+    ins_bias_nuisance,
     ins_cov_body, lever_arm_two_step, paper_equations,
 )
 from iso.errors import InputError
@@ -253,6 +254,29 @@ def test_lever_arm_covariance_is_honest():
     assert lo < np.mean(vals) < hi, np.mean(vals)
 
 
+def test_lever_arm_combined_with_the_mount_prior_is_honest_and_keeps_a_surveyed_lever_arm():
+    """'auto': the two-step estimate and the mount's prior, both honest, give an honest combination (NEES over
+    200 draws in the chi2(3) band) that is tighter than either; a 1 cm prior beside a 30 cm estimate stays within
+    1 mm of the prior, a 100 m prior beside it within 1 mm of the estimate."""
+    lo, hi = chi2_mean_band(3, N_PAIR_SEEDS)
+    rng = np.random.default_rng(77)
+    vals = []
+    for _ in range(N_PAIR_SEEDS):
+        L = rng.normal(size=(3, 3)) * 0.2
+        cov = L @ L.T + 0.01 * np.eye(3)
+        sigma_prior = rng.uniform(0.05, 0.5)
+        truth = rng.normal(size=3)
+        prior = truth + rng.normal(size=3) * sigma_prior
+        est = truth + np.linalg.cholesky(cov) @ rng.normal(size=3)
+        x, c = combine_with_prior(est, cov, prior, sigma_prior)
+        assert np.all(np.linalg.eigvalsh(cov - c) > -1e-12) and np.all(np.diag(c) < sigma_prior ** 2)
+        vals.append((x - truth) @ np.linalg.solve(c, x - truth))
+    assert lo < np.mean(vals) < hi, np.mean(vals)
+    est, cov, prior = np.array([0.5, -0.2, 0.9]), 0.09 * np.eye(3), np.array([0.2, 0.0, 0.5])
+    assert np.allclose(combine_with_prior(est, cov, prior, 0.01)[0], prior, atol=1e-3)
+    assert np.allclose(combine_with_prior(est, cov, prior, 100.0)[0], est, atol=1e-3)
+
+
 # -------------------------------------------------------------------------------------------------- flights
 def _flight_nees(seeds, **kw):
     out = {"small-angle": [], "rigorous": [], "lever arm": []}
@@ -271,7 +295,7 @@ def _flight_nees(seeds, **kw):
 def test_flight_boresight_within_three_sigma(kw):
     flight = make_flight(np.random.default_rng(21), **kw)
     cal = calibrate_direct(flight.to_block())
-    assert not cal.resections.skipped and cal.lever_arm_source == "estimated"
+    assert not cal.resections.skipped and cal.lever_arm_source == "combined"
     for est in (cal.small_angle, cal.rigorous):
         err = est.boresight_deg - flight.boresight_deg
         print(f"{est.method}: error {err} deg, sigma {est.sigma_deg} deg")
