@@ -22,18 +22,21 @@ def anshun() -> Settings:
     7216 x 5412 px at 6.8 um (49.1 x 36.8 mm, as a Leaf Aptus 75), image top towards the nose, so about 64%
     forward overlap; 30% side overlap; hilly karst terrain near 26.25 N 105.93 E, mean ellipsoidal height
     1300 m, 250 m relief; points in UTM 48N (EPSG:32648). Calibration flight: 4 strips of 20 images in
-    alternating directions, north-south, and one east-west cross strip (92 images), over a calibration FIELD:
-    120 GCPs spread evenly over the block (about 3.8 x 1.7 km, so one GCP every ~230 m, the spacing of a
-    signalised test field; 68 of the 92 images see 4 or more, which the direct method's single-image
-    resection needs), and 10 check points in the largest gaps between them; about 100 tie points per image.
-    Production flight: 4 strips of 24 images 6 km east, no GCPs, 20 check points.
+    alternating directions, north-south, and one east-west cross strip (92 images), over the block control a
+    survey would lay out: 45 GCPs spread evenly (corners, centre, edges, then always the largest gap; about one
+    every 380 m over the 3.8 x 1.7 km block), and 10 check points in the largest gaps between them; about 100 tie
+    points per image. The ISO calibration ties every image together through the tie points and the GNSS, while
+    the two-step direct method can use only the images that see 4 GCPs or more, each resected alone: about 12 of
+    the 92 here, as the paper's direct method had its 10 images. Production flight: 4 strips of 24 images 6 km
+    east, no GCPs, 20 check points.
 
-    The INS is a 2005 navigation-grade POS (as an Applanix POS AV 510, post-processed): attitude white noise
-    0.005/0.005/0.008 deg (roll/pitch/heading) and a slow attitude drift, a random walk of 0.0005 deg/sqrt(s)
-    (about 0.015 deg over the 15 minutes of a flight) from a 0.005 deg start, running through the turns. No
+    The INS is a 2005 navigation-grade POS (as an Applanix POS AV 510, post-processed: 0.005 deg roll and pitch,
+    0.008 deg heading RMS), its errors split so that their total matches that specification: white noise
+    0.003/0.003/0.005 deg (roll/pitch/heading), a start bias of 0.002/0.002/0.003 deg and a slow drift, a random
+    walk of 0.0001 deg/sqrt(s) (about 0.003 deg over the 15 minutes of a flight), running through the turns. No
     separate per-strip offsets: project.toml can declare only the random walk, and offsets redrawn after
     every turn jump by sqrt(2) sigma_strip, which the declared walk covers over a two-minute turn only if
-    sigma_strip <= q sqrt(120 s / 2) = 0.004 deg; so the drift is all in the walk that the project declares.
+    sigma_strip <= q sqrt(120 s / 2) ~ 0.001 deg; so the drift is all in the walk that the project declares.
     Differential GNSS: 0.10/0.10/0.20 m white noise only -- FORMAT.md has no declaration for per-strip GNSS
     offsets or drifts, and the ISO calibration (which uses the GNSS positions, unlike the direct method's
     resections) is pulled by undeclared ones; set ``gnss.strip_offset_sigma_m`` / ``gnss.drift_sigma_m_per_s``
@@ -58,9 +61,9 @@ def anshun() -> Settings:
         mount=MountSettings(nominal="nadir", boresight_deg=PAPER_BORESIGHT_DEG, lever_arm_m=(0.2, 0.0, 0.5),
                             lever_arm_sigma_m=0.01),
         gnss=GnssSettings(crs="EPSG:4979", sigma_m=(0.10, 0.10, 0.20)),
-        ins=InsSettings(attitude="rph-ned", sigma_deg=(0.005, 0.005, 0.008), bias_sigma_deg=(0.005, 0.005, 0.005),
-                        bias_walk_deg_per_sqrt_s=(0.0005, 0.0005, 0.0005)),
-        points=PointSettings(gcps=120, check_points=10, sigma_m=(0.02, 0.02, 0.03), tie_per_image=100),
+        ins=InsSettings(attitude="rph-ned", sigma_deg=(0.003, 0.003, 0.005), bias_sigma_deg=(0.002, 0.002, 0.003),
+                        bias_walk_deg_per_sqrt_s=(0.0001, 0.0001, 0.0001)),
+        points=PointSettings(gcps=45, check_points=10, sigma_m=(0.02, 0.02, 0.03), tie_per_image=100),
         observations=ObservationSettings(sigma_px=0.5),
         production=ProductionSettings(strips=4, images_per_strip=24, cross_strips=0, offset_m=(6000.0, 0.0),
                                       check_points=20),

@@ -1,12 +1,14 @@
 """``iso compare`` and ``iso georef`` on the bundled Anshun-like flights (data/anshun-*), end to end.
 
-The fast tests run the methods that need no adjustment (raw, direct, truth) and check the files, the table and
-the ordering raw >> truth; the slow one runs every method and checks the issue's criterion.
+The tests run the methods (all of them take a few seconds on these flights), check the files, the table and the
+issue's criterion on the bundled seed, and on 20 other seeds that the criterion is a property of the flight
+design, not of that seed.
 """
 
 import csv
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -90,12 +92,6 @@ def test_georef_with_a_calibration_file(tmp_path, capsys):
     assert rc == 0
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met on the bundled seed (2005): direct 0.995 m < ISO 1.227 m 3D RMSE, "
-                   "ISO/truth 1.53 (ISO's ay is 2.1 sigma off, a normal draw: ISO's mean NEES over 20 seeds is 2.7). "
-                   "With a calibration field both calibrations sit near the production flight's own DG floor, so "
-                   "over seeds 1-29 raw > direct > ISO holds in 20 and ISO/truth <= 1.5 in all 29 (0.86-1.17): "
-                   "python3 scripts/compare_methods.py --seeds 1-29")
 def test_issue_criterion_on_the_bundled_flights(tmp_path):
     out = tmp_path / "all"
     assert main(["compare", str(CAL), "--production", str(PROD), "--out", str(out), "--quiet", "--no-figures"]) == 0
@@ -105,9 +101,40 @@ def test_issue_criterion_on_the_bundled_flights(tmp_path):
     assert iso <= ISO_VS_TRUTH_FACTOR * truth
 
 
-def test_compare_methods_script_reports_the_spread_over_seeds(capsys):
-    import sys
+#: Seeds of the design check, and how many of them must show the strict order raw > direct > ISO. Over seeds
+#: 1-30 and 2005 it held on all 31 (direct's boresight error is a draw of its ~0.012 deg sigma against ISO's
+#: ~0.003 deg, so a seed where direct lands as close as ISO stays possible, if rare).
+DESIGN_SEEDS = range(1, 21)
+DESIGN_ORDER_MIN = 18
 
+
+def test_issue_criterion_is_a_property_of_the_flight_design():
+    """Fresh calibration and production flights of the anshun preset at 20 seeds (about 1 s each): ISO within
+    1.5x of the truth on every one; raw > direct > ISO on at least 18; ISO's boresight inside 3 sigma."""
+    from iso.compare import compare_methods
+    from iso.simulate import preset, simulate
+
+    sys.path.insert(0, str(DATA.parent / "scripts"))
+    try:
+        from compare_methods import _rmse, _simulated_truth
+    finally:
+        sys.path.remove(str(DATA.parent / "scripts"))
+    settings, held = preset("anshun"), 0
+    for seed in DESIGN_SEEDS:
+        cal, prod = simulate(settings, seed), simulate(settings, seed, production=True)
+        comp = compare_methods(cal.block, prod.block, calibration_truth=_simulated_truth(cal),
+                               production_truth=_simulated_truth(prod), methods=("raw", "direct", "iso", "truth"),
+                               quiet=True)
+        raw, direct, iso, truth = (_rmse(comp, n) for n in ("raw", "direct", "iso", "truth"))
+        assert iso <= ISO_VS_TRUTH_FACTOR * truth, (seed, iso, truth)
+        held += raw > direct > iso
+        c = comp.method("iso").calibration
+        err = c.boresight_deg - np.asarray(settings.mount.boresight_deg)
+        assert np.all(np.abs(err) <= 3 * np.sqrt(np.diag(c.boresight_cov_deg2))), (seed, err)
+    assert held >= DESIGN_ORDER_MIN, held
+
+
+def test_compare_methods_script_reports_the_spread_over_seeds(capsys):
     sys.path.insert(0, str(DATA.parent / "scripts"))
     try:
         import compare_methods

@@ -89,7 +89,15 @@ def test_ins_attitude_is_body_attitude_times_the_recorded_errors(flight):
     assert np.max(geodesic_angle_deg(rebuilt, images.R_b2l)) < ROTATION_ATOL_DEG
     # And the error is really there: as large as the INS model says, not zero.
     err_deg = np.degrees(np.stack([log_so3(R) for R in np.swapaxes(truth.R_b2l, 1, 2) @ images.R_b2l]))
-    assert 0.005 < np.std(err_deg) < 0.2
+    white = np.asarray(flight.settings.ins.sigma_deg)
+    # The scatter about each axis' mean holds at least the white noise (within 30 % with ~90 images), and not
+    # 10x more than the whole model (white, start bias and the walk over the flight) allows.
+    ins = flight.settings.ins
+    span_s = float(np.ptp(images.time_s))
+    total = np.sqrt(white ** 2 + np.asarray(ins.bias_sigma_deg) ** 2
+                    + np.asarray(ins.bias_walk_deg_per_sqrt_s) ** 2 * span_s)
+    assert np.all(np.std(err_deg, axis=0) > 0.7 * white)
+    assert np.all(np.std(err_deg, axis=0) < 10 * total)
 
 
 def test_gnss_position_is_the_reference_point_plus_the_recorded_error(flight):
