@@ -32,7 +32,7 @@ def anshun() -> Settings:
 
     The INS is a 2005 navigation-grade POS (as an Applanix POS AV 510, post-processed: 0.005 deg roll and pitch,
     0.008 deg heading RMS), its errors split so that their total matches that specification: white noise
-    0.003/0.003/0.005 deg (roll/pitch/heading), a start bias of 0.002/0.002/0.003 deg and a slow drift, a random
+    0.003/0.003/0.005 deg (roll/pitch/heading), a start bias of 0.002 deg per axis and a slow drift, a random
     walk of 0.0001 deg/sqrt(s) (about 0.003 deg over the 15 minutes of a flight), running through the turns. No
     separate per-strip offsets: project.toml can declare only the random walk, and offsets redrawn after
     every turn jump by sqrt(2) sigma_strip, which the declared walk covers over a two-minute turn only if
@@ -61,7 +61,7 @@ def anshun() -> Settings:
         mount=MountSettings(nominal="nadir", boresight_deg=PAPER_BORESIGHT_DEG, lever_arm_m=(0.2, 0.0, 0.5),
                             lever_arm_sigma_m=0.01),
         gnss=GnssSettings(crs="EPSG:4979", sigma_m=(0.10, 0.10, 0.20)),
-        ins=InsSettings(attitude="rph-ned", sigma_deg=(0.003, 0.003, 0.005), bias_sigma_deg=(0.002, 0.002, 0.003),
+        ins=InsSettings(attitude="rph-ned", sigma_deg=(0.003, 0.003, 0.005), bias_sigma_deg=(0.002, 0.002, 0.002),
                         bias_walk_deg_per_sqrt_s=(0.0001, 0.0001, 0.0001)),
         points=PointSettings(gcps=45, check_points=10, sigma_m=(0.02, 0.02, 0.03), tie_per_image=100),
         observations=ObservationSettings(sigma_px=0.5),

@@ -105,12 +105,15 @@ def test_issue_criterion_on_the_bundled_flights(tmp_path):
 #: 1-30 and 2005 it held on all 31 (direct's boresight error is a draw of its ~0.012 deg sigma against ISO's
 #: ~0.003 deg, so a seed where direct lands as close as ISO stays possible, if rare).
 DESIGN_SEEDS = range(1, 21)
+#: chi2(3) 99.9 % quantile: one boresight NEES above it is a failure of the covariance.
+CHI2_3_999 = 16.27
 DESIGN_ORDER_MIN = 18
 
 
 def test_issue_criterion_is_a_property_of_the_flight_design():
     """Fresh calibration and production flights of the anshun preset at 20 seeds (about 1 s each): ISO within
-    1.5x of the truth on every one; raw > direct > ISO on at least 18; ISO's boresight inside 3 sigma."""
+    1.5x of the truth on every one; raw > direct > ISO on at least 18; ISO's boresight NEES below the chi2(3) 99.9 %
+    quantile on each and its mean in the 95 % band of a chi2(3) mean."""
     from iso.compare import compare_methods
     from iso.simulate import preset, simulate
 
@@ -119,7 +122,7 @@ def test_issue_criterion_is_a_property_of_the_flight_design():
         from compare_methods import _rmse, _simulated_truth
     finally:
         sys.path.remove(str(DATA.parent / "scripts"))
-    settings, held = preset("anshun"), 0
+    settings, held, nees = preset("anshun"), 0, []
     for seed in DESIGN_SEEDS:
         cal, prod = simulate(settings, seed), simulate(settings, seed, production=True)
         comp = compare_methods(cal.block, prod.block, calibration_truth=_simulated_truth(cal),
@@ -130,8 +133,11 @@ def test_issue_criterion_is_a_property_of_the_flight_design():
         held += raw > direct > iso
         c = comp.method("iso").calibration
         err = c.boresight_deg - np.asarray(settings.mount.boresight_deg)
-        assert np.all(np.abs(err) <= 3 * np.sqrt(np.diag(c.boresight_cov_deg2))), (seed, err)
+        nees.append(float(err @ np.linalg.solve(c.boresight_cov_deg2, err)))
+        assert nees[-1] < CHI2_3_999, (seed, err)
     assert held >= DESIGN_ORDER_MIN, held
+    half = 1.96 * np.sqrt(6.0 / len(nees))
+    assert 3 - half < np.mean(nees) < 3 + half, nees
 
 
 def test_compare_methods_script_reports_the_spread_over_seeds(capsys):
