@@ -33,11 +33,18 @@ INS bias cannot be told from a boresight: its declared spread goes into the bore
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from iso.errors import InputError, NumericalError
+from iso.gls import Whitener, gls, sandwich, stacked_covariance
+from iso.insbias import ins_bias_nuisance
+from iso.leverarm import LeverArmEstimate, combine_with_prior, lever_arm_two_step
 from iso.rotations import boresight_from_paper_deg, check_rotation, exp_so3, log_so3, paper_deg_from_boresight, skew
+
+if TYPE_CHECKING:  # calibrate_direct imports iso.resection when it runs; the annotation only names it
+    from iso.resection import BlockResections
 
 #: Signs between the paper's angles (ax, ay, az) and the first-order rotation vector of B (camera axes).
 P_PAPER = np.diag([1.0, -1.0, 1.0])
@@ -124,17 +131,6 @@ class BoresightEstimate:
         return np.sqrt(np.diag(self.cov_deg2))
 
 
-@dataclass(frozen=True)
-class LeverArmEstimate:
-    """The two-step lever arm (body axes, m), its covariance (m^2), residuals per image (m, body axes)."""
-
-    lever_arm_m: np.ndarray
-    cov_m2: np.ndarray
-    residuals_m: np.ndarray
-    sigma0: float
-    dof: int
-
-
 #: Camera axis (x, y, z) of each attitude column, for the opk / pok conventions (first order, near nadir).
 _CAMERA_AXIS_OF_COLUMN = {"opk": (0, 1, 2), "pok": (1, 0, 2)}
 
@@ -157,84 +153,7 @@ def ins_cov_body(convention: str, sigma_deg, R_c2b) -> np.ndarray:
     return M @ np.einsum("na,ab->nab", s2_cam, np.eye(3)) @ M.T
 
 
-def ins_bias_nuisance(model: str, sigma_deg: float, walk_deg_per_sqrt_s: float, time_s, strip, t0_s: float):
-    """The declared INS attitude-bias model (FORMAT.md ``[gnss_ins]``) as shared states: ``(gain (N, 3, s), cov
-    (s, s))`` in body axes, rad, or ``(None, None)`` for 'none'.
-
-    'strip': one offset per strip, ``N(0, sigma^2)`` per axis. 'random-walk': one state per image with
-    ``Cov(b_i, b_j) = sigma^2 + q^2 (min(t_i, t_j) - t0)`` per axis (start spread sigma at t0, q the walk).
-    """
-    from iso.insbias import bias_kernel
-
-    time_s = np.asarray(time_s, dtype=float)
-    n = len(time_s)
-    s_rad, q_rad = np.radians(sigma_deg), np.radians(walk_deg_per_sqrt_s)
-    if model == "none" or (s_rad == 0.0 and q_rad == 0.0):
-        return None, None
-    if model == "strip":  # one state per strip rather than per image: the same kernel, fewer states
-        names, which = np.unique(np.asarray(strip).astype(str), return_inverse=True)
-        cov_t = bias_kernel("strip", s_rad, q_rad, np.zeros(len(names)), names, 0.0)
-    else:
-        which = np.arange(n)
-        cov_t = bias_kernel(model, s_rad, q_rad, time_s, strip, t0_s)
-    gain = np.zeros((n, 3, 3 * len(cov_t)))
-    for i, k in enumerate(which):
-        gain[i, :, 3 * k:3 * k + 3] = np.eye(3)
-    return gain, np.kron(cov_t, np.eye(3))
-
-
-# ------------------------------------------------------------------------------------------- linear algebra
-def _is_diagonal(cov: np.ndarray) -> bool:
-    return np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
-
-
-def _sandwich(G: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """``G_i cov G_i^T`` for G (N, m, q): the per-image part of shared errors (fast for a diagonal cov)."""
-    if _is_diagonal(cov):
-        return (G * np.diag(cov)) @ np.swapaxes(G, -1, -2)
-    return G @ cov @ np.swapaxes(G, -1, -2)
-
-
-def _stacked_covariance(C: np.ndarray, shared) -> np.ndarray:
-    """Covariance (Nm, Nm) of N stacked m-vectors ``u_i + sum_k G_ik z_k``: block-diagonal independent parts C
-    (N, m, m) plus the shared errors ``shared = [(G (N, m, q), cov_z (q, q)), ...]`` (diagonal cov_z fast)."""
-    n, m = C.shape[:2]
-    S = np.zeros((n * m, n * m))
-    for i in range(n):
-        S[i * m:(i + 1) * m, i * m:(i + 1) * m] = C[i]
-    for G, cov_z in shared:
-        Gs = G.reshape(n * m, -1)
-        if _is_diagonal(cov_z):
-            S += (Gs * np.diag(cov_z)) @ Gs.T
-        else:
-            S += Gs @ cov_z @ Gs.T
-    return 0.5 * (S + S.T)
-
-
-class _Whitener:
-    """Cholesky factor L of a stacked covariance, ``Sigma = L L^T``: ``white(x) = L^-1 x`` for vectors/matrices."""
-
-    def __init__(self, S: np.ndarray):
-        try:
-            self.L = np.linalg.cholesky(S)
-        except np.linalg.LinAlgError:
-            raise NumericalError("the covariance of the per-image boresights is not positive definite") from None
-
-    def white(self, x: np.ndarray) -> np.ndarray:
-        return np.linalg.solve(self.L, x)
-
-
-def _gls(r: np.ndarray, H: np.ndarray, whitener: "_Whitener | None"):
-    """Gauss-Newton step of ``min |r + H dx|^2_{Sigma^-1}``: r (Nm,), H (Nm, p). Returns (dx, cov_x, chi2)."""
-    rw, Hw = (r, H) if whitener is None else (whitener.white(r), whitener.white(H))
-    N = Hw.T @ Hw
-    try:
-        cov = np.linalg.inv(N)
-    except np.linalg.LinAlgError:
-        raise NumericalError("the boresight normal equations are singular") from None
-    return -cov @ (Hw.T @ rw), 0.5 * (cov + cov.T), float(rw @ rw)
-
-
+# ---------------------------------------------------------------------------------------------- rotations
 def _jl_inv(phi: np.ndarray) -> np.ndarray:
     """Inverse left Jacobian of SO(3): ``Log(Exp(a) Exp(phi)) ~ phi + J_l^-1(phi) a``."""
     t = float(np.linalg.norm(phi))
@@ -262,7 +181,7 @@ def _error_model(pairs: RotationPairs, M: np.ndarray, B: np.ndarray, J=None) -> 
     A = np.swapaxes(np.broadcast_to(B, pairs.R_b2l.shape), -1, -2) @ M.T
     shared = []
     if pairs.gain_gcp is not None:
-        D = D - _sandwich(pairs.gain_gcp, pairs.cov_gcp)
+        D = D - sandwich(pairs.gain_gcp, pairs.cov_gcp)
         shared.append((pairs.gain_gcp, pairs.cov_gcp))
     if pairs.ins_bias_gain is not None:
         shared.append((-A @ pairs.ins_bias_gain, pairs.cov_ins_bias))
@@ -272,7 +191,7 @@ def _error_model(pairs: RotationPairs, M: np.ndarray, B: np.ndarray, J=None) -> 
         shared = [(J @ G, cz) for G, cz in shared]
     if np.any(np.linalg.eigvalsh(C)[:, 0] <= 0.0):
         raise NumericalError("a per-image boresight covariance is not positive definite")
-    return _stacked_covariance(C, shared)
+    return stacked_covariance(C, shared)
 
 
 # ------------------------------------------------------------------------------------------------ estimators
@@ -302,8 +221,8 @@ def boresight_small_angle(pairs: RotationPairs, R_c2b, *, weighted: bool = False
     Jy = 0.5 * (np.trace(B_i, axis1=1, axis2=2)[:, None, None] * np.eye(3) - np.swapaxes(B_i, -1, -2))
     H = np.tile(-P_PAPER, (n, 1))
     if weighted:
-        whitener = _Whitener(_error_model(pairs, M, B_i, Jy))
-        a, cov_a, _ = _gls(y.ravel(), H, whitener)
+        whitener = Whitener(_error_model(pairs, M, B_i, Jy))
+        a, cov_a, _ = gls(y.ravel(), H, whitener)
         r = y - a @ P_PAPER
         sigma0 = np.sqrt(float(np.sum(whitener.white(r.ravel()) ** 2)) / max(3 * n - 3, 1))
         cov_ap = sigma0**2 * cov_a
@@ -321,7 +240,7 @@ def boresight_small_angle(pairs: RotationPairs, R_c2b, *, weighted: bool = False
         if pairs.weighted:  # unit weights, covariance propagated: a = P mean(y); sigma0 against the error model
             S = _error_model(pairs, M, B_i, Jy)
             cov_a = P_PAPER @ S.reshape(n, 3, n, 3).sum(axis=(0, 2)) @ P_PAPER / n**2
-            sigma0 = np.sqrt(float(np.sum(_Whitener(S).white(r.ravel()) ** 2)) / max(3 * n - 3, 1))
+            sigma0 = np.sqrt(float(np.sum(Whitener(S).white(r.ravel()) ** 2)) / max(3 * n - 3, 1))
     deg2 = np.degrees(1.0) ** 2
     return BoresightEstimate(
         method="small-angle", weighted=weighted, boresight_deg=np.degrees(a), cov_deg2=cov_a * deg2,
@@ -348,18 +267,18 @@ def boresight_rigorous(pairs: RotationPairs, R_c2b, *, weighted: bool = True) ->
     n = len(B_i)
     weighted = weighted and pairs.weighted
     B = chordal_mean(B_i)
-    whitener = _Whitener(_error_model(pairs, M, B)) if weighted else None
+    whitener = Whitener(_error_model(pairs, M, B)) if weighted else None
     converged = False
     for iteration in range(1, _GN_MAX_ITERATIONS + 1):
         r = log_so3(np.swapaxes(B, -1, -2) @ B_i).reshape(n, 3)
         H = -np.concatenate([_jl_inv(v) for v in r])
-        d, cov, chi2 = _gls(r.ravel(), H, whitener)
+        d, cov, chi2 = gls(r.ravel(), H, whitener)
         B = B @ exp_so3(d)
         if np.linalg.norm(d) < _GN_STEP_TOL_RAD:
             converged = True
             break
     r = log_so3(np.swapaxes(B, -1, -2) @ B_i).reshape(n, 3)
-    _, cov, chi2 = _gls(r.ravel(), -np.concatenate([_jl_inv(v) for v in r]), whitener)
+    _, cov, chi2 = gls(r.ravel(), -np.concatenate([_jl_inv(v) for v in r]), whitener)
     dof = 3 * n - 3
     sigma0 = np.sqrt(chi2 / max(dof, 1))
     cov_ap = sigma0**2 * cov
@@ -371,46 +290,6 @@ def boresight_rigorous(pairs: RotationPairs, R_c2b, *, weighted: bool = True) ->
         method="rigorous", weighted=weighted, boresight_deg=a, cov_deg2=cov_deg2, B=B, cov_rotvec=cov,
         residuals_deg=np.degrees(r), sigma0=float(sigma0), dof=dof,
         cov_a_posteriori_deg2=_paper_angles_and_cov(B, cov_ap)[1], iterations=iteration, converged=converged)
-
-
-# ------------------------------------------------------------------------------------------------ lever arm
-def lever_arm_two_step(R_b2l, C_l, X_gnss_l, cov_centre_l, cov_gnss_l, cov_ins_body, *, gain_gcp=None,
-                       cov_gcp=None, ins_bias_gain=None, cov_ins_bias=None) -> LeverArmEstimate:
-    """Lever arm ``l = R~_b^l^T (C - X_gnss)`` averaged over N images by generalised least squares (body axes).
-
-    ``cov_centre_l`` (N, 3, 3): resection centre covariance (local axes, the marginal); ``cov_gnss_l`` (N, 3, 3);
-    ``cov_ins_body`` (N, 3, 3) rad^2 (enters through ``[l]x``). Shared errors, as in :class:`RotationPairs`:
-    ``gain_gcp`` (N, 3, q) / ``cov_gcp``, the centres' response to the GCP survey errors (taken out of
-    ``cov_centre_l``), and the INS bias states ``ins_bias_gain`` / ``cov_ins_bias``.
-    """
-    R = np.asarray(R_b2l, dtype=float)
-    Rt = np.swapaxes(R, -1, -2)
-    y = np.einsum("nij,nj->ni", Rt, np.asarray(C_l, dtype=float) - np.asarray(X_gnss_l, dtype=float))
-    n = len(y)
-    K = skew(y.mean(0))  # R~^T d = Exp(-n) R^T d ~ l + [l]x n
-    D = np.asarray(cov_centre_l, dtype=float)
-    shared = []
-    if gain_gcp is not None:
-        D = D - _sandwich(gain_gcp, cov_gcp)
-        shared.append((Rt @ gain_gcp, cov_gcp))
-    if ins_bias_gain is not None:
-        shared.append((K @ ins_bias_gain, cov_ins_bias))
-    C = Rt @ (D + np.asarray(cov_gnss_l, dtype=float)) @ R + K @ np.asarray(cov_ins_body) @ K.T
-    whitener = _Whitener(_stacked_covariance(0.5 * (C + np.swapaxes(C, -1, -2)), shared))
-    dl, cov, _ = _gls(-y.ravel(), np.tile(np.eye(3), (n, 1)), whitener)
-    res = y - dl
-    chi2 = float(np.sum(whitener.white(res.ravel()) ** 2))
-    dof = 3 * n - 3
-    return LeverArmEstimate(dl, cov, res, float(np.sqrt(chi2 / max(dof, 1))), dof)
-
-
-def combine_with_prior(x, cov, prior, sigma_prior):
-    """The estimate ``x`` (covariance ``cov``) combined with an independent prior ``prior`` of ``sigma_prior``
-    per axis (information-weighted mean); returns the combined value and covariance."""
-    info_prior = np.eye(3) / float(sigma_prior) ** 2
-    info = np.linalg.inv(cov)
-    cov_out = np.linalg.inv(info + info_prior)
-    return cov_out @ (info @ np.asarray(x, float) + info_prior @ np.asarray(prior, float)), 0.5 * (cov_out + cov_out.T)
 
 
 # ---------------------------------------------------------------------------------------------------- block
