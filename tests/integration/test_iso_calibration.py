@@ -87,8 +87,8 @@ def test_mean_nees_over_100_seeds(name):
     assert all(SIGMA0_BAND[0] < s < SIGMA0_BAND[1] for s in sigma0)
 
 
-#: Calibration fields where the direct method can resect some images (it needs >= 4 GCPs in an image); with the
-#: presets' own 10 / 8 GCPs it resects none. With dense fields (80 GCPs: half the images or more) both methods
+#: Sparse calibration fields where the direct method can resect only a few images (it needs >= 4 GCPs in an
+#: image; with 10 GCPs it resects none). With dense fields (80 GCPs: half the images or more) both methods
 #: approach the INS floor sigma_INS / sqrt(images) and the ratio falls to 1-3 (scripts/compare_boresight.py).
 SPARSE_FIELDS = [("anshun", 35), ("uav-rtk", 25)]
 
