@@ -75,6 +75,15 @@ def test_gcp_1003_projects_onto_its_measurement(subset):
     assert np.linalg.norm(uv - GCP_UV_PX) < GCP_UV_TOL_PX
 
 
+def test_every_measurement_line_becomes_one_observation(full_folder):
+    """No measurement is dropped: one observation per non-empty line of the tie and GCP .mes files (the tie file's
+    last line has no newline, so `wc -l` counts one fewer)."""
+    block = load_project(full_folder)
+    n_lines = sum(1 for name in ("dataset2_all_liaisons2.mes", "dataset2_all_terrains2.mes")
+                  for line in (DATA / name).read_text(encoding="utf-8").splitlines() if line.strip())
+    assert len(block.observations.point_id) == n_lines
+
+
 def test_tie_points_reproject_at_the_producer_rms(full_folder):
     block = load_project(full_folder)
     lines = (full_folder / "reference" / "ign_tie_points.csv").read_text(encoding="utf-8").splitlines()
@@ -84,7 +93,9 @@ def test_tie_points_reproject_at_the_producer_rms(full_folder):
     X_l = block.frame.local_from_crs(LAMBERT93, np.array([r[1:] for r in rows[1:]], dtype=float))
     obs = block.observations
     sel = np.array([p in index for p in obs.point_id.tolist()])
-    assert sel.sum() > 14000  # nearly all 14,490 tie measurements have IGN coordinates
+    # nearly all 14,491 tie measurements have IGN coordinates (`wc -l` says 14,490: the file's last line has no
+    # newline, and the importer reads it)
+    assert sel.sum() > 14000
     ii = obs.image_index[sel]
     R = block.images.R_b2l[ii] @ block.config.mount.R_c2b
     uv, in_front = block.config.cameras[0].project(R, block.images.position_l[ii],
