@@ -1,7 +1,8 @@
 """``iso adjust PROJECT [--calibration FILE] [--bias MODEL] [--quiet] --out DIR``: the integrated block adjustment.
 
 Reads the project, runs :func:`iso.adjust.adjust_block` (with a known calibration as prior if given) and writes
-eo.csv, calibration.json and summary.txt into DIR (:func:`iso.adjust.export.write_results`); prints the summary.
+eo.csv, calibration.json and summary.txt into DIR (:func:`iso.adjust.export.write_results`), and the report
+(report.json, .md, .html, figures/; single-camera projects); prints the summary.
 
 Also the ``iso`` entry of ``iso calibrate --method`` (:func:`iso_method_arguments`, :func:`run_iso_method`): the same
 options, prefixed ``--iso-`` so that they do not clash with the other methods'.
@@ -52,11 +53,12 @@ def register(subparsers):
         "adjust", help="integrated sensor orientation: one-step block adjustment with GNSS/INS",
         description="Adjust a block in one step: image poses, tie points, boresight, lever arm and attitude-bias "
                     "states, from GNSS/INS, image measurements and GCPs (check points never enter). Writes "
-                    "eo.csv, calibration.json and summary.txt.")
+                    "eo.csv, calibration.json, summary.txt and the report (report.html, .md, .json, figures/).")
     parser.add_argument("project", help="the project folder")
     parser.add_argument("--calibration", metavar="FILE", help="a calibration.json to use as prior (boresight, "
                         "lever arm and their covariances)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
+    parser.add_argument("--no-figures", action="store_true", help="write the report without figures")
     add_adjust_options(parser)
     parser.set_defaults(func=run)
 
@@ -71,6 +73,12 @@ def run(args) -> int:
     calibration = read_calibration(args.calibration) if args.calibration else None
     result = adjust_block(block, calibration, options)
     write_results(args.out, block, result)
+    from iso.commands.calibrate import write_calibration_report
+
+    camera = block.config.cameras[0].name if len(block.config.cameras) == 1 else None
+    if camera is not None:  # the report shows one camera's calibration
+        write_calibration_report(args.out, block, result.to_calibration(camera), result,
+                                 adjustment_reference(block, result), figures=not args.no_figures)
     print(summary_text(block, result))
     return 0
 
@@ -101,4 +109,19 @@ def run_iso_method(block, args):
     summary = (f"# iso calibrate --method iso: {block.config.name}\n\nOne-step integrated sensor orientation "
                "(GTSAM factor graph: poses, tie points, boresight, lever arm, attitude-bias states).\n\n```\n"
                f"{summary_text(block, result)}\n```\n")
-    return MethodResult(result.to_calibration(getattr(args, "camera", None)), summary, {"eo.csv": eo_text})
+    return MethodResult(result.to_calibration(getattr(args, "camera", None)), summary, {"eo.csv": eo_text},
+                        adjustment=result, reference=adjustment_reference(block, result))
+
+
+def adjustment_reference(block, result) -> tuple:
+    """The adjusted EO as the report's per-image reference attitude; images the adjustment left out are invalid."""
+    import numpy as np
+
+    row = {i: k for k, i in enumerate(np.asarray(result.image_ids).tolist())}
+    n = len(block.images)
+    R, C, valid = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, dtype=bool)
+    for i, image_id in enumerate(block.images.ids.tolist()):
+        k = row.get(image_id)
+        if k is not None:
+            R[i], C[i], valid[i] = result.R_c2l[k], result.C_l[k], True
+    return "adjustment", R, C, valid

@@ -1,7 +1,7 @@
 """``iso calibrate PROJECT --method METHOD --out DIR``: boresight (and lever-arm) calibration of a project.
 
-Writes ``DIR/calibration.json`` (FORMAT.md "Results"; what a production flight applies) and ``DIR/summary.md``,
-and prints the summary. Exit 0; 2 on bad input (one line on stderr); 1 when the computation fails.
+Writes ``DIR/calibration.json`` (FORMAT.md "Results"; what a production flight applies), ``DIR/summary.md`` and
+the report (``report.json``, ``report.md``, ``report.html``, ``figures/``), and prints the summary. Exit 0; 2 on bad input (one line on stderr); 1 when the computation fails.
 
 Methods are a dispatch table, :data:`METHODS`: name -> :class:`Method` (help text, a function adding the method's
 own options to an argument group, and ``run(block, args) -> MethodResult``). To add a method, add an entry;
@@ -28,6 +28,9 @@ class MethodResult:
     calibration: object  # iso.project.results.Calibration
     summary_md: str
     files: dict = field(default_factory=dict)
+    #: For the report: the adjustment (iso) and the per-image reference attitude ``(name, R_c2l, C_l, valid)``.
+    adjustment: object = None
+    reference: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -117,7 +120,18 @@ def _run_direct(block, args) -> MethodResult:
                               lever_arm_m=cal.lever_arm_m, lever_arm_cov_m2=cal.lever_arm_cov_m2,
                               sigma0=est.sigma0, n_images=len(cal.resections),
                               converged=bool(cal.rigorous.converged), extra=extra)
-    return MethodResult(calibration, _direct_summary(block, cal), {"direct_images.csv": _direct_images_csv(cal)})
+    return MethodResult(calibration, _direct_summary(block, cal), {"direct_images.csv": _direct_images_csv(cal)},
+                        reference=resection_reference(block, cal.resections))
+
+
+def resection_reference(block, resections) -> tuple:
+    """The resected images' attitudes as the report's reference (the paper's 'true value'), NaN-free: images
+    without a resection are marked invalid."""
+    n = len(block.images)
+    R, C, valid = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, dtype=bool)
+    for r, i in zip(resections.resections, resections.image_index):
+        R[i], C[i], valid[i] = r.R_c2l, r.C_l, True
+    return "resection", R, C, valid
 
 
 #: The calibration methods, by the name ``--method`` takes.
@@ -134,11 +148,13 @@ def register(subparsers) -> None:
     methods = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
     p = subparsers.add_parser("calibrate", help="estimate the boresight (and lever arm) from a calibration flight",
                               description="Calibrate the boresight and lever arm of a project (FORMAT.md) and "
-                                          f"write DIR/calibration.json and DIR/summary.md. Methods: {methods}.")
+                                          "write DIR/calibration.json, DIR/summary.md and the report (report.html, "
+                                          f".md, .json, figures/). Methods: {methods}.")
     p.add_argument("project", help="the project folder")
     p.add_argument("--method", required=True, choices=sorted(METHODS), help="the calibration method")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the results (created if needed)")
     p.add_argument("--camera", default=None, help="the camera to calibrate (needed when the project has several)")
+    p.add_argument("--no-figures", action="store_true", help="write the report without figures")
     for name, method in METHODS.items():
         method.add_arguments(p.add_argument_group(f"{name} method options"))
     p.set_defaults(func=run)
@@ -159,5 +175,14 @@ def run(args) -> int:
     (out / "summary.md").write_text(result.summary_md, encoding="utf-8")
     for name, text in result.files.items():
         (out / name).write_text(text, encoding="utf-8")
+    write_calibration_report(out, block, result.calibration, result.adjustment, result.reference,
+                             figures=not args.no_figures)
     print(result.summary_md, end="")
     return 0
+
+
+def write_calibration_report(out, block, calibration, adjustment, reference, *, figures: bool) -> None:
+    """report.json / report.md / report.html (and figures/) of a calibration into ``out``."""
+    from iso.report import calibration_report, write_report
+
+    write_report(out, calibration_report(block, calibration, adjustment, reference=reference), figures=figures)

@@ -224,10 +224,39 @@ def georef_report(block, calibration, eo, errors=None, *, title: str | None = No
     return data
 
 
-def calibration_report(block, calibration, adjustment=None, *, title: str | None = None) -> dict:
-    """The report data of a calibration (``iso calibrate``): the calibration, and the adjustment's extras."""
+def calibration_report(block, calibration, adjustment=None, *, reference=None, title: str | None = None) -> dict:
+    """The report data of a calibration (``iso calibrate``, ``iso adjust``) on ``block``.
+
+    Two methods: the a priori mount ('a-priori', the raw GNSS/INS attitude) and ``calibration``; per image the
+    attitude of both (the INS records with that mount applied) and, if given, of ``reference`` = ``(name, R_c2l,
+    C_l, valid)`` (the adjusted EO, or the direct method's resections: the paper's 'true value'), with each
+    method's attitude error against it; the adjustment's bias states, residual histograms and flagged
+    observations when ``adjustment`` is given.
+    """
+    from iso.georef import calibration_from_mount, georeference
+    from iso.rotations import geodesic_angle_deg
+
     data = _skeleton(block, "calibration", title or f"Calibration on {block.config.name}")
-    data["methods"].append(_method_entry(calibration.method, calibration.method, calibration, None, None))
+    prior = calibration_from_mount(block)
+    ref_name = None
+    if reference is not None:
+        ref_name, R_ref, C_ref, valid = reference
+        valid = np.asarray(valid, dtype=bool)
+        data["reference"] = data["attitude"]["reference"] = ref_name
+        ref_deg = np.full((len(block.images), 3), np.nan)
+        if np.any(valid):
+            ref_deg[valid] = _angles_of(block, R_ref, C_ref, valid)
+        data["attitude"]["reference_deg"] = clean(ref_deg)
+    for name, label, cal in (("a-priori", "raw GNSS/INS (a priori mount)", prior),
+                             (calibration.method, f"calibrated ({calibration.method})", calibration)):
+        data["methods"].append(_method_entry(name, label, cal, None, None))
+        eo = georeference(block, cal, method=name)
+        data["attitude"]["methods"][name] = clean(attitude_angles(block, eo))
+        if reference is not None:
+            err = np.full(len(block.images), np.nan)
+            ok = valid & np.asarray(eo.valid, dtype=bool)
+            err[ok] = geodesic_angle_deg(np.asarray(R_ref)[ok], eo.R_c2l[ok])
+            data["attitude_error_deg"][name] = clean(err)
     if adjustment is not None:
         b, h, f, notes = adjustment_extras(calibration.method, adjustment, block)
         if b is not None:
@@ -237,6 +266,14 @@ def calibration_report(block, calibration, adjustment=None, *, title: str | None
         data["flagged"] += clean(f)
         data["notes"] += notes
     return data
+
+
+def _angles_of(block, R_c2l, C_l, valid) -> np.ndarray:
+    """Camera angles (pok, output CRS axes) of the images marked ``valid``; R_c2l, C_l are (N, ...) arrays."""
+    from iso.georef import angles_in_crs
+
+    R, C = np.asarray(R_c2l)[valid], np.asarray(C_l)[valid]
+    return angles_in_crs(block, R, C, convention="pok")[0]
 
 
 def _method_entry(name, label, cal, errors, failure) -> dict:

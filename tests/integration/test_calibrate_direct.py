@@ -52,6 +52,30 @@ def test_calibrate_direct_recovers_the_boresight(tmp_path, capsys, name):
     print(f"{name}: lever arm error {lever_err} m, sigma {cal.sigma_lever_arm_m} m (GNSS strip offsets are not "
           f"in the declared error model)")
     assert json.loads((out / "calibration.json").read_text())["small_angle"]["boresight_deg"]
+    _check_report(out, "direct", "resection", cal.n_images)
+
+
+#: PNG files start with these bytes.
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_report(out, method, reference, n_reference):
+    """The calibration's report: both attitudes per image against the reference (the paper's Figures 3-5), the
+    calibrated one far closer to it than the raw one, and its figures as PNGs."""
+    report = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    assert report["kind"] == "calibration" and report["reference"] == reference
+    assert [m["name"] for m in report["methods"]] == ["a-priori", method]
+    err = {k: np.array([np.nan if v is None else v for v in vals], dtype=float)
+           for k, vals in report["attitude_error_deg"].items()}
+    assert np.count_nonzero(np.isfinite(err[method])) == n_reference
+    # the raw attitude carries the whole boresight (0.8 deg or more here), the calibrated one only noise
+    assert np.nanmedian(err[method]) < np.nanmedian(err["a-priori"]) / 5
+    html = (out / "report.html").read_text(encoding="utf-8")
+    for fid in ("boresight", "attitude-phi", "attitude-omega", "attitude-kappa", "attitude-error"):
+        png = (out / "figures" / f"{fid}.png").read_bytes()
+        assert png.startswith(PNG_MAGIC) and len(png) > 1000
+        assert f"figures/{fid}.png" in (out / "report.md").read_text(encoding="utf-8")
+    assert "data:image/png;base64," in html
 
 
 def test_a_block_without_a_calibration_field_is_a_clear_failure(tmp_path, capsys):

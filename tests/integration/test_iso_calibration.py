@@ -173,6 +173,11 @@ def test_iso_calibrate_and_iso_adjust_commands(projects, capsys):
     with open(root / "cal_out" / "eo.csv", newline="", encoding="utf-8") as fh:
         eo = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     assert len(eo) == 92 and "sigma_kappa_deg" in eo[0]
+    from tests.integration.test_calibrate_direct import _check_report
+
+    _check_report(root / "cal_out", "iso", "adjustment", 92)
+    report = json.loads((root / "cal_out" / "report.json").read_text(encoding="utf-8"))
+    assert report["bias"]["iso"]["model"] == "random-walk" and "projection (tie)" in report["residuals"]["iso"]
 
     # the production flight (no GCPs) with that calibration as prior
     code = main(["adjust", str(prod), "--calibration", str(root / "cal_out" / "calibration.json"),
@@ -181,6 +186,7 @@ def test_iso_calibrate_and_iso_adjust_commands(projects, capsys):
     prod_cal = json.loads((root / "prod_out" / "calibration.json").read_text())
     assert np.all(np.diag(prod_cal["boresight_cov_deg2"]) <= np.diag(data["boresight_cov_deg2"]) * (1 + 1e-9))
     assert (root / "prod_out" / "summary.txt").read_text().startswith("ISO adjustment of")
+    assert json.loads((root / "prod_out" / "report.json").read_text())["reference"] == "adjustment"
     # progress goes to stderr only without --quiet
     assert capsys.readouterr().err == ""
 
