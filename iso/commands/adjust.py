@@ -10,6 +10,8 @@ options, prefixed ``--iso-`` so that they do not clash with the other methods'.
 
 from __future__ import annotations
 
+import sys
+
 from iso.adjust.options import LEVER_ARM_MODES, ROBUST_KERNELS
 from iso.block import BIAS_MODELS
 
@@ -75,10 +77,14 @@ def run(args) -> int:
     write_results(args.out, block, result)
     from iso.commands.calibrate import write_calibration_report
 
-    camera = block.config.cameras[0].name if len(block.config.cameras) == 1 else None
-    if camera is not None:  # the report shows one camera's calibration
-        write_calibration_report(args.out, block, result.to_calibration(camera), result,
+    cameras = block.config.cameras
+    if len(cameras) == 1:  # the report shows one camera's calibration
+        write_calibration_report(args.out, block, result.to_calibration(cameras[0].name), result,
                                  adjustment_reference(block, result), figures=not args.no_figures)
+    else:
+        print(f"iso adjust: no report.html for a project with {len(cameras)} cameras (the report shows one "
+              "camera's calibration); calibration_<camera>.json and summary.txt hold every camera",
+              file=sys.stderr)
     print(summary_text(block, result))
     return 0
 

@@ -210,3 +210,19 @@ def test_two_cameras_have_a_boresight_each():
     with pytest.raises(InputError, match="2 cameras"):
         r.to_calibration()
     assert r.to_calibration("second").extra["camera"] == "second"
+
+
+def test_iso_adjust_command_with_two_cameras_says_why_it_writes_no_report(tmp_path, capsys):
+    from iso.cli import main
+    from iso.project import write_project
+
+    block = make_iso_flight(np.random.default_rng(3), obs_per_image=60).block
+    camera = block.images.camera.copy()
+    camera[1::2] = 1
+    two = replace(block, config=replace(block.config, cameras=(CAMERA, replace(CAMERA, name="second"))),
+                  images=replace(block.images, camera=camera))
+    write_project(tmp_path / "two", two)
+    assert main(["adjust", str(tmp_path / "two"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert "no report.html for a project with 2 cameras" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "report.html").exists()
+    assert (tmp_path / "out" / "calibration_second.json").is_file()
