@@ -231,8 +231,10 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
     attitude of both (the INS records with that mount applied) and, if given, of ``reference`` = ``(name, R_c2l,
     C_l, valid)`` (the adjusted EO, or the direct method's resections: the paper's 'true value'), with each
     method's attitude error against it; the adjustment's bias states, residual histograms and flagged
-    observations when ``adjustment`` is given.
+    observations when ``adjustment`` is given. If the project has check points, both methods measure them by
+    direct georeferencing (multi-ray intersection; points seen by one image are listed as skipped).
     """
+    from iso.checkpoints import check_point_errors, measure_points
     from iso.georef import calibration_from_mount, georeference
     from iso.rotations import geodesic_angle_deg
 
@@ -247,10 +249,17 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
         if np.any(valid):
             ref_deg[valid] = _angles_of(block, R_ref, C_ref, valid)
         data["attitude"]["reference_deg"] = clean(ref_deg)
+    has_check = bool(np.any(block.points.mask("check")))
+    if not has_check:
+        data["notes"].append("the project has no check points: the calibration's accuracy on the ground is shown "
+                             "by iso georef or iso compare on a project that has some")
     for name, label, cal in (("a-priori", "raw GNSS/INS (a priori mount)", prior),
                              (calibration.method, f"calibrated ({calibration.method})", calibration)):
-        data["methods"].append(_method_entry(name, label, cal, None, None))
         eo = georeference(block, cal, method=name)
+        errors = check_point_errors(block, measure_points(block, eo), name) if has_check else None
+        data["methods"].append(_method_entry(name, label, cal, errors, None))
+        for pid, reason in (errors.skipped if errors is not None else ()):
+            data["notes"].append(f"{name}: check point {pid} not measured ({reason})")
         data["attitude"]["methods"][name] = clean(attitude_angles(block, eo))
         if reference is not None:
             err = np.full(len(block.images), np.nan)

@@ -138,7 +138,8 @@ def _empty_message(sid: str, data: dict) -> str | None:
         return "No residuals: no block adjustment in this result."
     if sid == "flagged" and not data["flagged"]:
         return "No observation flagged." if data["residuals"] else "No adjustment, so no observation to flag."
-    if sid == "error-map" and not any(m.get("check_points") and m["check_points"]["ids"] for m in data["methods"]):
+    if sid in ("error-map", "check-points") and not any(m.get("check_points") and m["check_points"]["ids"]
+                                                        for m in data["methods"]):
         return "No check point was measured."
     if sid == "notes" and not data["notes"]:
         return "None."

@@ -70,8 +70,14 @@ def _check_report(out, method, reference, n_reference):
     assert np.count_nonzero(np.isfinite(err[method])) == n_reference
     # the raw attitude carries the whole boresight (0.8 deg or more here), the calibrated one only noise
     assert np.nanmedian(err[method]) < np.nanmedian(err["a-priori"]) / 5
+    # the project's check points, measured by direct georeferencing with each: the calibration removes most of the
+    # error (bundled anshun calibration flight: 45 m to 0.5 m; this uav-rtk flight, whose MEMS attitude noise
+    # stays: 2.3 m to 0.24 m)
+    rmse = {m["name"]: m["check_points"]["stats"]["rmse_3d_m"] for m in report["methods"]}
+    assert rmse[method] < rmse["a-priori"] / 5, rmse
     html = (out / "report.html").read_text(encoding="utf-8")
-    for fid in ("boresight", "attitude-phi", "attitude-omega", "attitude-kappa", "attitude-error"):
+    for fid in ("boresight", "attitude-phi", "attitude-omega", "attitude-kappa", "attitude-error", "rmse",
+                "error-map"):
         png = (out / "figures" / f"{fid}.png").read_bytes()
         assert png.startswith(PNG_MAGIC) and len(png) > 1000
         assert f"figures/{fid}.png" in (out / "report.md").read_text(encoding="utf-8")
