@@ -88,7 +88,12 @@ def run(args) -> int:
         measured = measure_points(block, eo, terrain=terrain)
         errors = check_point_errors(block, measured, "georef")
         write_check_points_csv(out / "check_points.csv", errors.rows())
-    write_report(out, georef_report(block, calibration, eo, errors), figures=not args.no_figures)
+    from iso.compare import read_truth
+
+    truth = read_truth(args.project, block)  # a simulated project: its true attitudes are the reference
+    reference = None if truth is None else ("truth", truth.R_c2l, truth.C_l)
+    write_report(out, georef_report(block, calibration, eo, errors, reference=reference),
+                 figures=not args.no_figures)
     if args.ply:
         from iso.export import export_ply
 

@@ -210,12 +210,20 @@ def _reference_centres(comp):
     return m.eo.C_l
 
 
-def georef_report(block, calibration, eo, errors=None, *, title: str | None = None) -> dict:
-    """The report data of ``iso georef``: one method (the calibration applied), check points if any."""
+def georef_report(block, calibration, eo, errors=None, *, reference=None, title: str | None = None) -> dict:
+    """The report data of ``iso georef``: one method (the calibration applied), check points if any, and the
+    attitude error per image against ``reference`` = ``(name, R_c2l, C_l)`` if given (a simulation's truth)."""
+    from iso.rotations import geodesic_angle_deg
+
     data = _skeleton(block, "georef", title or f"Direct georeferencing of {block.config.name}")
     data["methods"].append(_method_entry(eo.method, f"direct georeferencing ({calibration.method})", calibration,
                                          errors, None))
     data["attitude"]["methods"][eo.method] = clean(attitude_angles(block, eo))
+    if reference is not None:
+        name, R_ref, C_ref = reference
+        data["reference"] = data["attitude"]["reference"] = name
+        data["attitude"]["reference_deg"] = clean(attitude_angles(block, (R_ref, C_ref)))
+        data["attitude_error_deg"][eo.method] = clean(geodesic_angle_deg(np.asarray(R_ref), eo.R_c2l))
     if errors is None:
         data["notes"].append("the project has no check points: no accuracy can be reported")
     else:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from iso.cli import main
+from iso.project import load_project
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 CAL = DATA / "anshun-calibration"
@@ -88,6 +89,17 @@ def test_georef_with_a_calibration_file(tmp_path, capsys):
     assert "check points: 20 measured" in capsys.readouterr().out
     assert len(_rows(out / "eo.csv")) == 96 and len(_rows(out / "check_points.csv")) == 20
     assert (out / "report.html").is_file() and (out / "ply" / "cameras.ply").is_file()
+    # a simulated project: the report's reference is its true attitude, and with the true boresight what remains
+    # is the INS error the project declares (white per axis, and the random-walk bias: 3 axes of sigma^2 + q^2 t)
+    report = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    assert report["reference"] == "truth"
+    err = np.array(report["attitude_error_deg"]["georef"], dtype=float)
+    blk = load_project(PROD)
+    gi = blk.config.gnss_ins
+    t = blk.images.time_s - blk.images.time_s.min()
+    expected = np.sum(np.asarray(gi.attitude_sigma_deg) ** 2) + 3 * (
+        gi.attitude_bias_sigma_deg ** 2 + gi.attitude_bias_walk_deg_per_sqrt_s ** 2 * t.mean())
+    assert len(err) == 96 and 0.5 < np.mean(err ** 2) / expected < 2.0, (np.mean(err ** 2), expected)
     rc = main(["report", str(out), "--no-figures"])
     assert rc == 0
 
