@@ -53,12 +53,40 @@ def eo_in_crs(block, result, crs: str | None = None) -> dict:
     return out
 
 
+#: sigma0 is called inconsistent with the declared sigmas when chi2 lies this many of its standard deviations,
+#: sqrt(2 dof), from dof (a chi2 test far beyond any ordinary draw: the stochastic model does not fit).
+SIGMA0_TEST_SIGMAS = 5.0
+
+
+def sigma0_diagnosis(result) -> str | None:
+    """A sentence for a person when sigma0 says the declared sigmas do not fit the residuals, else None. Names the
+    factor type whose normalised residuals are furthest from 1 and what it means for the covariances."""
+    dof, chi2 = result.dof, result.chi2
+    if dof <= 0 or abs(chi2 - dof) <= SIGMA0_TEST_SIGMAS * np.sqrt(2.0 * dof):
+        return None
+    # the factor type that carries most of the misfit: its number of residual components times (rms^2 - 1)
+    kinds = [(k, st.rms_normalized, st.n * len(st.rms) * (st.rms_normalized ** 2 - 1.0))
+             for k, st in result.residuals.items() if st.n and st.unit != "whitened"]
+    s0 = result.sigma0
+    if s0 > 1.0:
+        kind, rms, _ = max(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
+        return (f"sigma0 {s0:.2f}: the residuals are {s0:.1f}x larger than the declared sigmas allow (mostly "
+                f"{kind}, normalised rms {rms:.2f}); the covariances assume the declared sigmas and are optimistic "
+                "by about that factor. Check the declared sigmas and the largest residuals (blunders: --robust).")
+    kind, rms, _ = min(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
+    return (f"sigma0 {s0:.2f}: the residuals are smaller than the declared sigmas (mostly {kind}, normalised rms "
+            f"{rms:.2f}); the covariances are pessimistic by about 1/sigma0 = {1.0 / s0:.1f}x.")
+
+
 def summary_text(block, result) -> str:
     """A few lines a person reads: what was adjusted, the boresight with σ, lever arm, sigma0, residuals, time."""
     lines = [f"ISO adjustment of {block.config.name!r}: {result.n_images} images, {result.n_observations} image "
              f"measurements, bias model {result.bias.model if result.bias is not None else 'none'}, "
              f"{'converged' if result.converged else 'NOT converged'} in {len(result.trace.iterations)} iterations",
              f"  sigma0 {result.sigma0:.4f} (chi2 {result.chi2:.1f}, dof {result.dof})"]
+    diagnosis = sigma0_diagnosis(result)
+    if diagnosis:
+        lines.append(f"  note: {diagnosis}")
     for m in result.mounts:
         b, s = m.boresight_deg, m.sigma_boresight_deg
         state = "estimated" if m.boresight_estimated else "fixed"

@@ -161,6 +161,12 @@ def adjustment_extras(name: str, result, block) -> tuple[dict | None, dict | Non
                                                                     f"{FLAG_NORMALIZED:g}"})
     if hist is None:
         notes.append(f"{name}: the adjustment result holds no residuals")
+    if hasattr(result, "chi2"):
+        from iso.adjust.export import sigma0_diagnosis
+
+        diagnosis = sigma0_diagnosis(result)
+        if diagnosis:
+            notes.append(f"{name}: {diagnosis}")
     return bias, hist, flagged, notes
 
 

@@ -94,3 +94,21 @@ def test_result_files(adjusted, tmp_path):
     text = (tmp_path / "out" / "summary.txt").read_text()
     assert "boresight (estimated)" in text and "sigma0" in text
     assert summary_text(block, result) in text
+
+
+def test_sigma0_diagnosis_speaks_only_when_the_declared_sigmas_do_not_fit(adjusted):
+    """The matched flight: no note. The same measurements declared with half their pixel sigma: sigma0 about 2, and
+    the summary says the covariances are optimistic; declared with twice it: pessimistic."""
+    import dataclasses
+
+    from iso.adjust.export import sigma0_diagnosis
+
+    block, result = adjusted
+    assert sigma0_diagnosis(result) is None
+    assert "note:" not in summary_text(block, result)
+    for factor, word in ((0.5, "optimistic"), (2.0, "pessimistic")):
+        obs = dataclasses.replace(block.observations, sigma_px=block.observations.sigma_px * factor)
+        wrong = calibrate_iso(dataclasses.replace(block, observations=obs), AdjustOptions(quiet=True))
+        note = sigma0_diagnosis(wrong)
+        assert note is not None and word in note and "projection" in note, note
+        assert f"note: {note}" in summary_text(block, wrong)
