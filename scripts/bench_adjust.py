@@ -51,6 +51,7 @@ for path in (str(ROOT), str(ROOT / "scripts")):
         sys.path.insert(0, path)
 
 import bench_common as bc  # noqa: E402
+import bench_iso  # noqa: E402
 
 DEFAULT_SIZES = (100, 400, 1600, 2500)
 METHODS = ("ceres", "gtsam", "iso")
@@ -77,9 +78,9 @@ def _run_method(method: str, data: dict, profile: bool, progress_file: str) -> d
         solve = lambda: bc.gtsam_ba(data["problem"])  # noqa: E731
     else:
         import gtsam  # noqa: F401
-        bc.watch_iso_stages(progress_file)
+        bench_iso.watch_iso_stages(progress_file)
         truth = data.get("true_boresight_deg")
-        solve = lambda: bc.iso_calibration(data["block"], true_boresight_deg=truth, profile=profile)  # noqa: E731
+        solve = lambda: bench_iso.iso_calibration(data["block"], true_boresight_deg=truth, profile=profile)  # noqa: E731
     bc.reset_peak_rss()
     before = bc.memory_kib()
     out = solve()
@@ -102,7 +103,7 @@ def child_main(method: str, problem_file: str, out_file: str, profile: bool) -> 
 
 
 def _stages_so_far(path: Path) -> dict:
-    """The ISO stages a stopped run finished (:func:`bench_common.watch_iso_stages`), as partial results."""
+    """The ISO stages a stopped run finished (:func:`bench_iso.watch_iso_stages`), as partial results."""
     if not path.exists():
         return {}
     lines = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
@@ -112,8 +113,8 @@ def _stages_so_far(path: Path) -> dict:
     out = {"timing_s": timing, "stages_done": list(timing)}
     for s in lines:
         out.update(s.get("trace", {}))
-    if all(k in timing for k in bc.ISO_BUILD_STAGES + ("solve", "marginal")):
-        out.update(build_s=sum(timing[k] for k in bc.ISO_BUILD_STAGES), solve_s=timing["solve"],
+    if all(k in timing for k in bench_iso.ISO_BUILD_STAGES + ("solve", "marginal")):
+        out.update(build_s=sum(timing[k] for k in bench_iso.ISO_BUILD_STAGES), solve_s=timing["solve"],
                    marginal_s=timing["marginal"])
         out["total_s"] = out["build_s"] + out["solve_s"] + out["marginal_s"]
     if stages:
