@@ -121,13 +121,8 @@ def run_iso_method(block, args):
 
 def adjustment_reference(block, result) -> tuple:
     """The adjusted EO as the report's per-image reference attitude; images the adjustment left out are invalid."""
-    import numpy as np
+    from iso.report.data import image_reference
 
-    row = {i: k for k, i in enumerate(np.asarray(result.image_ids).tolist())}
-    n = len(block.images)
-    R, C, valid = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, dtype=bool)
-    for i, image_id in enumerate(block.images.ids.tolist()):
-        k = row.get(image_id)
-        if k is not None:
-            R[i], C[i], valid[i] = result.R_c2l[k], result.C_l[k], True
-    return "adjustment", R, C, valid
+    row = {image_id: i for i, image_id in enumerate(block.images.ids.tolist())}
+    return image_reference(block, "adjustment", [row[i] for i in result.image_ids.tolist()], result.R_c2l,
+                           result.C_l)

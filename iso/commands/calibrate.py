@@ -125,13 +125,12 @@ def _run_direct(block, args) -> MethodResult:
 
 
 def resection_reference(block, resections) -> tuple:
-    """The resected images' attitudes as the report's reference (the paper's 'true value'), NaN-free: images
-    without a resection are marked invalid."""
-    n = len(block.images)
-    R, C, valid = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, dtype=bool)
-    for r, i in zip(resections.resections, resections.image_index):
-        R[i], C[i], valid[i] = r.R_c2l, r.C_l, True
-    return "resection", R, C, valid
+    """The resected images' attitudes as the report's reference (the paper's 'true value')."""
+    from iso.report.data import image_reference
+
+    return image_reference(block, "resection", resections.image_index,
+                           np.stack([r.R_c2l for r in resections.resections]),
+                           np.stack([r.C_l for r in resections.resections]))
 
 
 #: The calibration methods, by the name ``--method`` takes.

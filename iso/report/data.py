@@ -291,6 +291,16 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
     return data
 
 
+def image_reference(block, name: str, index, R_c2l, C_l) -> tuple:
+    """``(name, R_c2l (N, 3, 3), C_l (N, 3), valid (N,))`` over every image of ``block`` from the poses of the
+    images at ``index`` (the others invalid): the ``reference`` of :func:`calibration_report`."""
+    n = len(block.images)
+    R, C, valid = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, dtype=bool)
+    index = np.asarray(index, dtype=np.int64)
+    R[index], C[index], valid[index] = R_c2l, C_l, True
+    return name, R, C, valid
+
+
 def _angles_of(block, R_c2l, C_l, valid) -> np.ndarray:
     """Camera angles (pok, output CRS axes) of the images marked ``valid``; R_c2l, C_l are (N, ...) arrays."""
     from iso.georef import angles_in_crs
