@@ -15,9 +15,10 @@ import pytest
 
 from iso.adjust import AdjustOptions, adjust_block
 from iso.cli import main
-from iso.importers.ign import LAMBERT93, write_ign_project
+from iso.importers.ign import write_ign_project
 from iso.project import load_project
 from iso.rotations import geodesic_angle_deg
+from tests.unit.test_import_ign import producer_tie_reprojection
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "ign-borea-23FD1305"
 pytestmark = pytest.mark.skipif(not (DATA / "dataset2_23FD1305_alt_2.OPK").is_file(),
@@ -45,17 +46,8 @@ def result(block):
 
 def _producer_tie_rms_px(folder, block) -> float:
     """Per-coordinate RMS of the tie measurements reprojected with IGN's shots and IGN's tie coordinates."""
-    lines = (folder / "reference" / "ign_tie_points.csv").read_text(encoding="utf-8").splitlines()
-    rows = [line.split(",") for line in lines if not line.startswith("#")][1:]
-    index = {r[0]: k for k, r in enumerate(rows)}
-    X_l = block.frame.local_from_crs(LAMBERT93, np.array([r[1:] for r in rows], dtype=float))
-    obs = block.observations
-    sel = np.array([p in index for p in obs.point_id.tolist()])
-    ii = obs.image_index[sel]
-    R = block.images.R_b2l[ii] @ block.config.mount.R_c2b
-    uv, _ = block.config.cameras[0].project(R, block.images.position_l[ii],
-                                            X_l[[index[p] for p in obs.point_id[sel].tolist()]])
-    return float(np.sqrt(np.mean((uv - obs.uv_px[sel]) ** 2)))
+    uv, measured, _ = producer_tie_reprojection(folder, block)
+    return float(np.sqrt(np.mean((uv - measured) ** 2)))
 
 
 def test_adjustment_fits_the_measurements_at_least_as_well_as_the_producer(folder, block, result):

@@ -194,14 +194,18 @@ def test_calibrate_iso_needs_an_unknown_boresight():
     np.testing.assert_array_equal(r.boresight_cov_deg2, np.zeros((3, 3)))
 
 
+def _two_cameras(block):
+    """``block`` with every other image taken by a second camera of the same model, named 'second'."""
+    camera = block.images.camera.copy()
+    camera[1::2] = 1
+    return replace(block, config=replace(block.config, cameras=(CAMERA, replace(CAMERA, name="second"))),
+                   images=replace(block.images, camera=camera))
+
+
 def test_two_cameras_have_a_boresight_each():
     flight = make_iso_flight(np.random.default_rng(3), obs_per_image=60)
     block = flight.block
-    second = replace(CAMERA, name="second")
-    camera = block.images.camera.copy()
-    camera[1::2] = 1
-    two = replace(block, config=replace(block.config, cameras=(CAMERA, second)),
-                  images=replace(block.images, camera=camera))
+    two = _two_cameras(block)
     r = calibrate_iso(two, QUIET)
     assert [m.camera for m in r.mounts] == ["synthetic", "second"]
     assert sum(m.n_images for m in r.mounts) == len(block.images)
@@ -216,12 +220,7 @@ def test_iso_adjust_command_with_two_cameras_says_why_it_writes_no_report(tmp_pa
     from iso.cli import main
     from iso.project import write_project
 
-    block = make_iso_flight(np.random.default_rng(3), obs_per_image=60).block
-    camera = block.images.camera.copy()
-    camera[1::2] = 1
-    two = replace(block, config=replace(block.config, cameras=(CAMERA, replace(CAMERA, name="second"))),
-                  images=replace(block.images, camera=camera))
-    write_project(tmp_path / "two", two)
+    write_project(tmp_path / "two", _two_cameras(make_iso_flight(np.random.default_rng(3), obs_per_image=60).block))
     assert main(["adjust", str(tmp_path / "two"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert "no report.html for a project with 2 cameras" in capsys.readouterr().err
     assert not (tmp_path / "out" / "report.html").exists()

@@ -84,9 +84,10 @@ def test_every_measurement_line_becomes_one_observation(full_folder):
     assert len(block.observations.point_id) == n_lines
 
 
-def test_tie_points_reproject_at_the_producer_rms(full_folder):
-    block = load_project(full_folder)
-    lines = (full_folder / "reference" / "ign_tie_points.csv").read_text(encoding="utf-8").splitlines()
+def producer_tie_reprojection(folder, block):
+    """The tie measurements with IGN's coordinates (``reference/ign_tie_points.csv``), reprojected with IGN's shots
+    through iso's chain: (projected uv (M, 2), measured uv (M, 2), whether in front (M,))."""
+    lines = (Path(folder) / "reference" / "ign_tie_points.csv").read_text(encoding="utf-8").splitlines()
     rows = [line.split(",") for line in lines if not line.startswith("#")]
     assert rows[0] == ["point", "x", "y", "z"]
     index = {r[0]: k for k, r in enumerate(rows[1:])}
@@ -100,8 +101,13 @@ def test_tie_points_reproject_at_the_producer_rms(full_folder):
     R = block.images.R_b2l[ii] @ block.config.mount.R_c2b
     uv, in_front = block.config.cameras[0].project(R, block.images.position_l[ii],
                                                    X_l[[index[p] for p in obs.point_id[sel].tolist()]])
+    return uv, obs.uv_px[sel], in_front
+
+
+def test_tie_points_reproject_at_the_producer_rms(full_folder):
+    uv, measured, in_front = producer_tie_reprojection(full_folder, load_project(full_folder))
     assert in_front.all()
-    rms = np.sqrt(np.mean((uv - obs.uv_px[sel]) ** 2))
+    rms = np.sqrt(np.mean((uv - measured) ** 2))
     assert TIE_RMS_RANGE_PX[0] < rms < TIE_RMS_RANGE_PX[1]
 
 
