@@ -88,13 +88,17 @@ def check_points_summary(errors) -> dict | None:
 
 
 def attitude_angles(block, eo, convention: str = "pok") -> np.ndarray:
-    """(N, 3) camera angles in the output CRS axes; NaN rows for images without an EO."""
+    """(N, 3) camera angles in the output CRS axes; NaN rows for images without an EO. ``eo``: an EO (with
+    ``valid``), or ``(R_c2l, C_l)`` / ``(R_c2l, C_l, valid)`` over every image."""
     from iso.georef import angles_in_crs
 
     out = np.full((len(block.images), 3), np.nan)
-    ok = np.asarray(eo.valid) if hasattr(eo, "valid") else np.ones(len(out), dtype=bool)
-    R = eo.R_c2l if hasattr(eo, "R_c2l") else eo[0]
-    C = eo.C_l if hasattr(eo, "C_l") else eo[1]
+    if hasattr(eo, "R_c2l"):
+        R, C = eo.R_c2l, eo.C_l
+        ok = np.asarray(eo.valid) if getattr(eo, "valid", None) is not None else np.ones(len(out), dtype=bool)
+    else:
+        R, C = eo[0], eo[1]
+        ok = np.asarray(eo[2], dtype=bool) if len(eo) > 2 else np.ones(len(out), dtype=bool)
     if np.any(ok):
         out[ok] = angles_in_crs(block, np.asarray(R)[ok], np.asarray(C)[ok], convention=convention)[0]
     return out
@@ -219,8 +223,6 @@ def _reference_centres(comp):
 def georef_report(block, calibration, eo, errors=None, *, reference=None, title: str | None = None) -> dict:
     """The report data of ``iso georef``: one method (the calibration applied), check points if any, and the
     attitude error per image against ``reference`` = ``(name, R_c2l, C_l)`` if given (a simulation's truth)."""
-    from iso.rotations import geodesic_angle_deg
-
     data = _skeleton(block, "georef", title or f"Direct georeferencing of {block.config.name}")
     data["methods"].append(_method_entry(eo.method, f"direct georeferencing ({calibration.method})", calibration,
                                          errors, None))
@@ -229,7 +231,8 @@ def georef_report(block, calibration, eo, errors=None, *, reference=None, title:
         name, R_ref, C_ref = reference
         data["reference"] = data["attitude"]["reference"] = name
         data["attitude"]["reference_deg"] = clean(attitude_angles(block, (R_ref, C_ref)))
-        data["attitude_error_deg"][eo.method] = clean(geodesic_angle_deg(np.asarray(R_ref), eo.R_c2l))
+        data["attitude_error_deg"][eo.method] = clean(_attitude_error_deg(R_ref, np.ones(len(eo), dtype=bool),
+                                                                          eo))
     if errors is None:
         data["notes"].append("the project has no check points: no accuracy can be reported")
     else:
@@ -250,19 +253,14 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
     """
     from iso.checkpoints import check_point_errors, measure_points
     from iso.georef import calibration_from_mount, georeference
-    from iso.rotations import geodesic_angle_deg
 
     data = _skeleton(block, "calibration", title or f"Calibration on {block.config.name}")
     prior = calibration_from_mount(block)
-    ref_name = None
     if reference is not None:
         ref_name, R_ref, C_ref, valid = reference
         valid = np.asarray(valid, dtype=bool)
         data["reference"] = data["attitude"]["reference"] = ref_name
-        ref_deg = np.full((len(block.images), 3), np.nan)
-        if np.any(valid):
-            ref_deg[valid] = _angles_of(block, R_ref, C_ref, valid)
-        data["attitude"]["reference_deg"] = clean(ref_deg)
+        data["attitude"]["reference_deg"] = clean(attitude_angles(block, (R_ref, C_ref, valid)))
     has_check = bool(np.any(block.points.mask("check")))
     if not has_check:
         data["notes"].append("the project has no check points: the calibration's accuracy on the ground is shown "
@@ -276,10 +274,7 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
             data["notes"].append(f"{name}: check point {pid} not measured ({reason})")
         data["attitude"]["methods"][name] = clean(attitude_angles(block, eo))
         if reference is not None:
-            err = np.full(len(block.images), np.nan)
-            ok = valid & np.asarray(eo.valid, dtype=bool)
-            err[ok] = geodesic_angle_deg(np.asarray(R_ref)[ok], eo.R_c2l[ok])
-            data["attitude_error_deg"][name] = clean(err)
+            data["attitude_error_deg"][name] = clean(_attitude_error_deg(R_ref, valid, eo))
     if adjustment is not None:
         b, h, f, notes = adjustment_extras(calibration.method, adjustment, block)
         if b is not None:
@@ -301,12 +296,14 @@ def image_reference(block, name: str, index, R_c2l, C_l) -> tuple:
     return name, R, C, valid
 
 
-def _angles_of(block, R_c2l, C_l, valid) -> np.ndarray:
-    """Camera angles (pok, output CRS axes) of the images marked ``valid``; R_c2l, C_l are (N, ...) arrays."""
-    from iso.georef import angles_in_crs
+def _attitude_error_deg(R_ref, valid, eo) -> np.ndarray:
+    """(N,) geodesic angle between the reference and the EO's attitude; NaN where either is missing."""
+    from iso.rotations import geodesic_angle_deg
 
-    R, C = np.asarray(R_c2l)[valid], np.asarray(C_l)[valid]
-    return angles_in_crs(block, R, C, convention="pok")[0]
+    err = np.full(len(eo), np.nan)
+    ok = np.asarray(valid, dtype=bool) & np.asarray(eo.valid, dtype=bool)
+    err[ok] = geodesic_angle_deg(np.asarray(R_ref)[ok], eo.R_c2l[ok])
+    return err
 
 
 def _method_entry(name, label, cal, errors, failure) -> dict:
