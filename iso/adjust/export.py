@@ -68,6 +68,9 @@ def sigma0_diagnosis(result) -> str | None:
     kinds = [(k, st.rms_normalized, st.n * len(st.rms) * (st.rms_normalized ** 2 - 1.0))
              for k, st in result.residuals.items() if st.n and st.unit != "whitened"]
     s0 = result.sigma0
+    if result.a_posteriori:
+        return (f"sigma0 {s0:.2f}: the residuals do not fit the declared sigmas; the covariances shown are scaled "
+                "by sigma0^2 (a posteriori), which is right if every declared sigma is off by that one factor.")
     if s0 > 1.0:
         kind, rms, _ = max(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
         return (f"sigma0 {s0:.2f}: the residuals are {s0:.1f}x larger than the declared sigmas allow (mostly "
@@ -75,7 +78,8 @@ def sigma0_diagnosis(result) -> str | None:
                 "by about that factor. Check the declared sigmas and the largest residuals (blunders: --robust).")
     kind, rms, _ = min(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
     return (f"sigma0 {s0:.2f}: the residuals are smaller than the declared sigmas (mostly {kind}, normalised rms "
-            f"{rms:.2f}); the covariances are pessimistic by about 1/sigma0 = {1.0 / s0:.1f}x.")
+            f"{rms:.2f}); the covariances are pessimistic by about 1/sigma0 = {1.0 / s0:.1f}x (a common factor: "
+            "--a-posteriori).")
 
 
 def summary_text(block, result) -> str:
@@ -83,7 +87,8 @@ def summary_text(block, result) -> str:
     lines = [f"ISO adjustment of {block.config.name!r}: {result.n_images} images, {result.n_observations} image "
              f"measurements, bias model {result.bias.model if result.bias is not None else 'none'}, "
              f"{'converged' if result.converged else 'NOT converged'} in {len(result.trace.iterations)} iterations",
-             f"  sigma0 {result.sigma0:.4f} (chi2 {result.chi2:.1f}, dof {result.dof})"]
+             f"  sigma0 {result.sigma0:.4f} (chi2 {result.chi2:.1f}, dof {result.dof}); covariances "
+             + ("a posteriori (scaled by sigma0^2)" if result.a_posteriori else "from the declared sigmas")]
     diagnosis = sigma0_diagnosis(result)
     if diagnosis:
         lines.append(f"  note: {diagnosis}")

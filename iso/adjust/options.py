@@ -36,6 +36,9 @@ class AdjustOptions:
       distortion, skew and fy = fx are held by tight priors.
     * ``robust``: None, 'huber' or 'cauchy' on the projection factors, threshold ``robust_threshold_px``.
     * ``pose_sigmas``: also compute each image's pose covariance (costs a full marginal computation).
+    * ``a_posteriori``: scale every covariance of the result by sigma0^2 (the a-posteriori covariances). Right when
+      all the declared sigmas are off by one common factor; by default the covariances follow the declared sigmas
+      and sigma0 is reported beside them.
     * Solver (:mod:`iso.adjust.solve`): ``max_iterations``; it stops when the error (half the chi²) still to be
       gained is below ``abs_tol`` or ``rel_tol`` times the error: as promised by the linear model before a step, or
       after a step, as its decrease extrapolated at the observed convergence rate (a remaining step below
@@ -54,6 +57,7 @@ class AdjustOptions:
     robust: str | None = None
     robust_threshold_px: float = 2.0
     pose_sigmas: bool = False
+    a_posteriori: bool = False
     max_iterations: int = 50
     rel_tol: float = 1e-9
     abs_tol: float = 1e-3
@@ -77,7 +81,7 @@ class AdjustOptions:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise InputError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
                              column="max_iterations")
-        for name in ("gnss_shift", "self_calibration", "pose_sigmas", "quiet"):
+        for name in ("gnss_shift", "self_calibration", "pose_sigmas", "a_posteriori", "quiet"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}", column=name)
 

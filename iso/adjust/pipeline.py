@@ -182,7 +182,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     clock.timing["total"] = time.perf_counter() - clock.t0
     shift_cov = np.stack([cov_of[gnss_shift_key(s)] for s in range(len(layout.strip_names))]) \
         if layout.gnss_shift else None
-    return AdjustmentResult(
+    result = AdjustmentResult(
         method="iso", image_ids=block.images.ids, R_c2l=state.R_c2l, C_l=state.C_l, point_ids=layout.point_ids,
         X_l=state.X_l, point_is_gcp=layout.is_gcp, mounts=mounts, bias=bias, strip_names=layout.strip_names,
         gnss_shift_m=state.gnss_shift_m if layout.gnss_shift else None, gnss_shift_cov_m2=shift_cov,
@@ -190,6 +190,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         correlations=(tuple(labels), correlation(cov)), trace=solution.trace, converged=solution.trace.converged,
         timing_s=clock.timing, excluded=layout.excluded, n_observations=len(layout.obs_rows), pose_cov=pose_cov,
         options=options)
+    return result.scaled_by_sigma0() if options.a_posteriori else result
 
 
 def calibrate_iso(block, options: AdjustOptions | None = None) -> AdjustmentResult:

@@ -8,7 +8,7 @@ Calibration` that ``calibration.json`` holds (the same schema as the direct meth
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -160,6 +160,28 @@ class AdjustmentResult:
     def residual_summary(self) -> dict:
         return {k: v.as_dict() for k, v in self.residuals.items() if v.n > 0}
 
+    @property
+    def a_posteriori(self) -> bool:
+        """True when the covariances have been scaled by sigma0^2 (:meth:`scaled_by_sigma0`)."""
+        return bool(self.extra.get("a_posteriori", False))
+
+    def scaled_by_sigma0(self) -> "AdjustmentResult":
+        """The same result with every covariance multiplied by sigma0^2 (boresight, lever arm, intrinsics, bias
+        states, GNSS shifts, poses); correlations are unchanged. Idempotent."""
+        if self.a_posteriori:
+            return self
+        s2 = self.sigma0 ** 2
+
+        def scaled(cov):
+            return None if cov is None else np.asarray(cov) * s2
+
+        mounts = tuple(replace(m, boresight_cov_deg2=scaled(m.boresight_cov_deg2),
+                               lever_arm_cov_m2=scaled(m.lever_arm_cov_m2),
+                               intrinsics_cov_px2=scaled(m.intrinsics_cov_px2)) for m in self.mounts)
+        bias = None if self.bias is None else replace(self.bias, cov_deg2=scaled(self.bias.cov_deg2))
+        return replace(self, mounts=mounts, bias=bias, gnss_shift_cov_m2=scaled(self.gnss_shift_cov_m2),
+                       pose_cov=scaled(self.pose_cov), extra={**self.extra, "a_posteriori": True})
+
     def to_calibration(self, camera: str | None = None):
         """The :class:`iso.project.results.Calibration` of ``camera``: the calibration.json of this adjustment."""
         from iso.project.results import Calibration
@@ -172,6 +194,7 @@ class AdjustmentResult:
             "sigma_boresight_arcsec": m.sigma_boresight_arcsec.tolist(),
             "sigma_boresight_mrad": m.sigma_boresight_mrad.tolist(),
             "lever_arm_estimated": m.lever_arm_estimated, "chi2": self.chi2, "dof": self.dof,
+            "covariance": "a-posteriori (scaled by sigma0^2)" if self.a_posteriori else "a-priori (declared sigmas)",
             "correlations": {"labels": list(labels), "matrix": np.asarray(corr).tolist()},
             "residuals": self.residual_summary(),
             "trace": {"initial_chi2": 2 * self.trace.initial_error, "final_chi2": 2 * self.trace.final_error,

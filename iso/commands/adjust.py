@@ -34,6 +34,8 @@ def add_adjust_options(parser, prefix: str = "") -> None:
     opt("robust", choices=ROBUST_KERNELS, default=None, help="robust kernel on image measurements")
     opt("robust-threshold-px", type=float, default=2.0, metavar="PX", help="robust kernel threshold (default 2)")
     opt("no-pose-sigmas", action="store_true", help="skip the per-image sigmas of eo.csv")
+    opt("a-posteriori", action="store_true", help="scale every covariance by sigma0^2 (right when all the "
+        "declared sigmas are off by one common factor; default: the declared sigmas)")
     opt("quiet", action="store_true", help="no progress on stderr")
 
 
@@ -47,7 +49,7 @@ def options_from_args(args, prefix: str = ""):
                          gnss_shift_sigma_m=get("gnss_shift_sigma_m"), lever_arm=get("lever_arm"),
                          self_calibration=get("self_calibration"), robust=get("robust"),
                          robust_threshold_px=get("robust_threshold_px"), pose_sigmas=not get("no_pose_sigmas"),
-                         quiet=get("quiet"))
+                         a_posteriori=get("a_posteriori"), quiet=get("quiet"))
 
 
 def register(subparsers):

@@ -81,7 +81,18 @@ def test_no_boresight_between_the_producers_camera_attitudes_and_the_images(resu
 
 
 def test_iso_adjust_command_on_the_imported_block(folder, tmp_path, capsys):
+    import json
+
     out = tmp_path / "adj"
     assert main(["adjust", str(folder), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    # the declared 0.5 px is pessimistic here (sigma0 0.37): the summary says so, and --a-posteriori scales
+    assert "covariances are pessimistic" in printed and "--a-posteriori" in printed
+    assert main(["adjust", str(folder), "--out", str(tmp_path / "post"), "--quiet", "--a-posteriori"]) == 0
+    prior = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
+    post = json.loads((tmp_path / "post" / "calibration.json").read_text(encoding="utf-8"))
+    assert post["covariance"].startswith("a-posteriori") and prior["covariance"].startswith("a-priori")
+    np.testing.assert_allclose(np.array(post["boresight_cov_deg2"]),
+                               np.array(prior["boresight_cov_deg2"]) * prior["sigma0"] ** 2, rtol=1e-9)
     assert (out / "eo.csv").is_file() and (out / "calibration.json").is_file()
     assert len((out / "eo.csv").read_text(encoding="utf-8").splitlines()) > 805

@@ -63,6 +63,40 @@ def test_mean_nees_and_sigma0_over_seeds():
     assert all(SIGMA0_ONE_RUN[0] < r.sigma0 < SIGMA0_ONE_RUN[1] for r in runs)
 
 
+#: Every declared sigma of the project is this fraction of the simulated one (sigma0 becomes 1 / it).
+DECLARED_FRACTION = 0.5
+
+
+def _declared_sigmas_times(block, k):
+    """``block`` with every declared sigma (pixels, GNSS, INS attitude, GCP survey) multiplied by ``k``."""
+    return replace(block, observations=replace(block.observations, sigma_px=block.observations.sigma_px * k),
+                   images=replace(block.images, sigma_position_m=block.images.sigma_position_m * k,
+                                  sigma_attitude_deg=block.images.sigma_attitude_deg * k),
+                   points=replace(block.points, sigma_m=block.points.sigma_m * k))
+
+
+def test_a_posteriori_covariances_are_honest_when_every_sigma_is_off_by_one_factor():
+    """Declared sigmas half the true ones: sigma0 about 2 and the declared-sigma covariance 4x optimistic (mean
+    NEES about 12); scaled by sigma0^2 (``a_posteriori``) the NEES is back in the chi2(3) band."""
+    n = 30
+    truth = np.array([0.4, -0.7, 0.9])
+    blocks = [_declared_sigmas_times(make_iso_flight(np.random.default_rng(seed), **TINY).block, DECLARED_FRACTION)
+              for seed in range(n)]
+    plain = [calibrate_iso(b, QUIET) for b in blocks]
+    scaled = [calibrate_iso(b, QUIET.with_(a_posteriori=True)) for b in blocks]
+    lo, hi = chi2_3_mean_band(n)
+    assert all(abs(r.sigma0 * DECLARED_FRACTION - 1.0) < 0.1 for r in plain)
+    assert np.mean([_nees(r, truth) for r in plain]) > hi
+    assert lo < np.mean([_nees(r, truth) for r in scaled]) < hi
+    r, q = plain[0], scaled[0]
+    assert q.a_posteriori and not r.a_posteriori
+    np.testing.assert_allclose(q.mounts[0].boresight_cov_deg2, r.mounts[0].boresight_cov_deg2 * r.sigma0 ** 2,
+                               rtol=1e-12)
+    np.testing.assert_allclose(q.boresight_deg, r.boresight_deg, rtol=0, atol=1e-12)
+    assert q.to_calibration().extra["covariance"].startswith("a-posteriori")
+    assert q.scaled_by_sigma0() is q
+
+
 @pytest.mark.slow
 def test_mean_nees_over_many_seeds():
     n = 200
