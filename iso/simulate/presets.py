@@ -119,7 +119,9 @@ def survey() -> Settings:
     0.003 deg strip offsets; PPK GNSS 5/5/8 cm white, 3/3/5 cm strip offsets, 0.5 mm/s drifts. Boresight
     (-1.1, 0.4, 2.2) deg; lever arm (0.3, 0.05, 1.2) m from the antenna on the roof; a well-calibrated lens;
     0.3 px image noise. Rolling terrain (150 m relief, hills 3 km across) near Anshun; a stabilised ride:
-    wander 0.3/0.3/0.3 deg.
+    wander 0.3/0.3/0.3 deg. The stress case among the presets: project.toml cannot declare the GNSS strip offsets
+    and drifts (FORMAT.md) nor the INS strip offsets; at 2 km they barely move the boresight (ISO boresight NEES
+    over seeds 1-10: 2.83, and 2.95 with per-strip GNSS shifts estimated).
     """
     return Settings(
         preset="survey",
