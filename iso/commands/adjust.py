@@ -71,18 +71,18 @@ def run(args) -> int:
     from iso.adjust import adjust_block
     from iso.adjust.export import summary_text, write_results
     from iso.project import load_project, read_calibration
+    from iso.report import calibration_report, write_report
 
     options = options_from_args(args)
     block = load_project(args.project)
     calibration = read_calibration(args.calibration) if args.calibration else None
     result = adjust_block(block, calibration, options)
     write_results(args.out, block, result)
-    from iso.commands.calibrate import write_calibration_report
-
     cameras = block.config.cameras
     if len(cameras) == 1:  # the report shows one camera's calibration
-        write_calibration_report(args.out, block, result.to_calibration(cameras[0].name), result,
-                                 adjustment_reference(block, result), figures=not args.no_figures)
+        write_report(args.out, calibration_report(block, result.to_calibration(cameras[0].name), result,
+                                                  reference=adjustment_reference(block, result)),
+                     figures=not args.no_figures)
     else:
         print(f"iso adjust: no report.html for a project with {len(cameras)} cameras (the report shows one "
               "camera's calibration); calibration_<camera>.json and summary.txt hold every camera",

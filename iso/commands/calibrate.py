@@ -163,6 +163,7 @@ def run(args) -> int:
     from iso.errors import InputError
     from iso.project import load_project
     from iso.project.results import write_calibration
+    from iso.report import calibration_report, write_report
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -174,14 +175,7 @@ def run(args) -> int:
     (out / "summary.md").write_text(result.summary_md, encoding="utf-8")
     for name, text in result.files.items():
         (out / name).write_text(text, encoding="utf-8")
-    write_calibration_report(out, block, result.calibration, result.adjustment, result.reference,
-                             figures=not args.no_figures)
+    write_report(out, calibration_report(block, result.calibration, result.adjustment, reference=result.reference),
+                 figures=not args.no_figures)
     print(result.summary_md, end="")
     return 0
-
-
-def write_calibration_report(out, block, calibration, adjustment, reference, *, figures: bool) -> None:
-    """report.json / report.md / report.html (and figures/) of a calibration into ``out``."""
-    from iso.report import calibration_report, write_report
-
-    write_report(out, calibration_report(block, calibration, adjustment, reference=reference), figures=figures)
