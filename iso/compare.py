@@ -48,6 +48,13 @@ class TruthRecord:
     C_l: np.ndarray
     bias_deg: np.ndarray | None = None
 
+    @classmethod
+    def from_simulation(cls, flight) -> "TruthRecord":
+        """The truth of an in-memory :class:`iso.simulate.SimulatedFlight` (what ``truth/`` would hold)."""
+        t, mount = flight.truth, flight.settings.mount
+        return cls(np.asarray(mount.boresight_deg, dtype=float), np.asarray(mount.lever_arm_m, dtype=float),
+                   t.R_c2l, t.C_l, t.attitude.bias_deg)
+
 
 def read_truth(folder, block) -> TruthRecord | None:
     """``folder/truth/`` of a simulated project, or None if there is none. Camera poses from ``truth/images.csv``

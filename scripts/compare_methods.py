@@ -28,7 +28,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing iso
     sys.path.insert(0, str(ROOT))
 
 from iso.commands.compare import format_table  # noqa: E402
-from iso.compare import compare_methods, read_truth  # noqa: E402
+from iso.compare import TruthRecord, compare_methods, read_truth  # noqa: E402
 from iso.errors import InputError, IsoError  # noqa: E402
 from iso.project import load_project  # noqa: E402
 from iso.report import comparison_report, write_report  # noqa: E402
@@ -63,16 +63,6 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def _simulated_truth(flight):
-    import numpy as np
-
-    from iso.compare import TruthRecord
-
-    t, mount = flight.truth, flight.settings.mount
-    return TruthRecord(np.asarray(mount.boresight_deg, dtype=float), np.asarray(mount.lever_arm_m, dtype=float),
-                       t.R_c2l, t.C_l, t.attitude.bias_deg)
-
-
 def seed_spread(preset_name: str, seeds: list[int], overrides: list[str], quiet: bool = True) -> int:
     """The comparison on freshly simulated flights, one per seed; prints the lines and the spread."""
     import numpy as np
@@ -84,9 +74,9 @@ def seed_spread(preset_name: str, seeds: list[int], overrides: list[str], quiet:
     ratios = []
     for seed in seeds:
         cal, prod = simulate(settings, seed), simulate(settings, seed, production=True)
-        comp = compare_methods(cal.block, prod.block, calibration_truth=_simulated_truth(cal),
-                               production_truth=_simulated_truth(prod), methods=("raw", "direct", "iso", "truth"),
-                               quiet=quiet)
+        comp = compare_methods(cal.block, prod.block, calibration_truth=TruthRecord.from_simulation(cal),
+                               production_truth=TruthRecord.from_simulation(prod),
+                               methods=("raw", "direct", "iso", "truth"), quiet=quiet)
         rmse = {n: _rmse(comp, n) for n in ("raw", "direct", "iso", "truth")}
         result = [passed for _, passed in checks(comp)]
         held += [bool(r) for r in result]

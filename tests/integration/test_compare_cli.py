@@ -126,21 +126,16 @@ def test_issue_criterion_is_a_property_of_the_flight_design():
     """Fresh calibration and production flights of the anshun preset at 20 seeds (about 1 s each): ISO within
     1.5x of the truth on every one; raw > direct > ISO on at least 18; ISO's boresight NEES below the chi2(3) 99.9 %
     quantile on each and its mean in the 95 % band of a chi2(3) mean."""
-    from iso.compare import compare_methods
+    from iso.compare import TruthRecord, compare_methods
     from iso.simulate import preset, simulate
-
-    sys.path.insert(0, str(DATA.parent / "scripts"))
-    try:
-        from compare_methods import _rmse, _simulated_truth
-    finally:
-        sys.path.remove(str(DATA.parent / "scripts"))
     settings, held, nees = preset("anshun"), 0, []
     for seed in DESIGN_SEEDS:
         cal, prod = simulate(settings, seed), simulate(settings, seed, production=True)
-        comp = compare_methods(cal.block, prod.block, calibration_truth=_simulated_truth(cal),
-                               production_truth=_simulated_truth(prod), methods=("raw", "direct", "iso", "truth"),
+        comp = compare_methods(cal.block, prod.block, calibration_truth=TruthRecord.from_simulation(cal),
+                               production_truth=TruthRecord.from_simulation(prod),
+                               methods=("raw", "direct", "iso", "truth"),
                                quiet=True)
-        raw, direct, iso, truth = (_rmse(comp, n) for n in ("raw", "direct", "iso", "truth"))
+        raw, direct, iso, truth = (comp.method(n).errors.stats["rmse_3d_m"] for n in ("raw", "direct", "iso", "truth"))
         assert iso <= ISO_VS_TRUTH_FACTOR * truth, (seed, iso, truth)
         held += raw > direct > iso
         c = comp.method("iso").calibration

@@ -9,16 +9,12 @@ The check points of one flight share its INS bias and its calibration error, so 
 band is taken from the spread of the per-flight means (a t-like band), not from chi2(3) over all points.
 """
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from iso.compare import compare_methods
+from iso.compare import TruthRecord, compare_methods
 from iso.simulate import preset, simulate
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 #: Production flights simulated (about 1 s each).
 SEEDS = range(1, 16)
 #: The mean over flights may sit this many standard errors of the per-flight means from 3 (two-sided ~99%).
@@ -29,17 +25,12 @@ NEES_MEAN_RANGE = (2.0, 4.0)
 
 @pytest.fixture(scope="module")
 def nees_per_flight():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        from compare_methods import _simulated_truth
-    finally:
-        sys.path.remove(str(SCRIPTS))
     settings = preset("anshun")
     out = {"truth": [], "direct": [], "iso": []}
     for seed in SEEDS:
         cal, prod = simulate(settings, seed), simulate(settings, seed, production=True)
-        comp = compare_methods(cal.block, prod.block, calibration_truth=_simulated_truth(cal),
-                               production_truth=_simulated_truth(prod), methods=tuple(out), quiet=True)
+        comp = compare_methods(cal.block, prod.block, calibration_truth=TruthRecord.from_simulation(cal),
+                               production_truth=TruthRecord.from_simulation(prod), methods=tuple(out), quiet=True)
         for name in out:
             out[name].append(float(np.mean(comp.method(name).errors.nees)))
     return {name: np.array(v) for name, v in out.items()}
