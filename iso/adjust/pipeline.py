@@ -155,7 +155,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     # projection factors hold a pose and a point by construction: only the others are checked one by one
     solution = solve(graph, values, keys, options, dof, check_factors=[
         i for kind in FACTOR_KINDS if not kind.startswith("projection") for i in spans.indices(kind)],
-        gaussian=layout.robust is None)
+        gaussian=layout.robust is None, robust=layout.robust is not None)
     clock.lap("solve")
     state = state_from_values(layout, solution.values, state0)
     clock.lap("state")
