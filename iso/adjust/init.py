@@ -76,3 +76,19 @@ def initial_state(block, layout) -> tuple[BlockState, list]:
                        bias_rad=np.zeros((layout.n_bias, 3)), gnss_shift_m=np.zeros((len(layout.strip_names), 3)),
                        cameras=tuple(block.config.cameras))
     return state, dropped
+
+
+def undetermined_points(block, layout, state) -> list:
+    """Ids of the tie points whose rays from the poses of ``state`` are nearly parallel or that lie behind one of
+    their cameras (:func:`triangulate_rays`): they cannot be adjusted from this start and are left out."""
+    obs = block.observations
+    rows = layout.obs_rows
+    img = obs.image_index[rows]
+    d = np.zeros((len(rows), 3))
+    R_c2l = np.asarray(state.R_c2l)
+    for c in layout.cameras:
+        sel = block.images.camera[img] == c
+        if sel.any():
+            d[sel] = block.config.cameras[c].ray_l_from_pixel(R_c2l[img[sel]], obs.uv_px[rows[sel]])
+    _, ok = triangulate_rays(np.asarray(state.C_l)[img], d, layout.obs_point, layout.n_points)
+    return layout.point_ids[~ok & ~layout.is_gcp].tolist()

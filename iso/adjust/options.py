@@ -15,6 +15,7 @@ from iso.errors import InputError
 LEVER_ARM_MODES = ("auto", "estimate", "fixed")
 ATTITUDE_NOISE_MODELS = ("axes", "euler")
 ROBUST_KERNELS = ("huber", "cauchy")
+START_MODES = ("data", "prior")
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,10 @@ class AdjustOptions:
       gained is below ``abs_tol`` or ``rel_tol`` times the error: as promised by the linear model before a step, or
       after a step, as its decrease extrapolated at the observed convergence rate (a remaining step below
       ``sqrt(2 abs_tol)`` standard deviations, 0.045 by default).
+    * ``start``: where the solve starts. 'data' (default): the GNSS/INS and the a priori mount, then the image
+      rotations, ground points and boresights made consistent with the image rays (:mod:`iso.adjust.start`), so
+      that a boresight of degrees or a MEMS INS is no obstacle. 'prior': the GNSS/INS and the a priori mount as
+      they are, tie points intersected from them.
     * ``quiet``: no progress on stderr.
     """
 
@@ -61,6 +66,7 @@ class AdjustOptions:
     max_iterations: int = 50
     rel_tol: float = 1e-9
     abs_tol: float = 1e-3
+    start: str = "data"
     quiet: bool = False
 
     def __post_init__(self):
@@ -72,6 +78,8 @@ class AdjustOptions:
         if self.attitude_noise not in ATTITUDE_NOISE_MODELS:
             raise InputError(f"attitude_noise must be one of {ATTITUDE_NOISE_MODELS}, got {self.attitude_noise!r}",
                              column="attitude_noise")
+        if self.start not in START_MODES:
+            raise InputError(f"start must be one of {START_MODES}, got {self.start!r}", column="start")
         if self.robust is not None and self.robust not in ROBUST_KERNELS:
             raise InputError(f"robust must be None or one of {ROBUST_KERNELS}, got {self.robust!r}", column="robust")
         for name in ("gnss_shift_sigma_m", "calibration_sigma_px", "robust_threshold_px", "rel_tol", "abs_tol"):

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from iso.adjust.graph import FACTOR_KINDS, build_graph
-from iso.adjust.init import initial_state
+from iso.adjust.init import initial_state, undetermined_points
 from iso.adjust.layout import make_layout
 from iso.adjust.marginals import (correlation, joint_covariance, key_dims, paper_jacobian_deg, pose_covariance_photo,
                                   recover_covariances, shared_keys)
@@ -20,6 +20,7 @@ from iso.adjust.options import AdjustOptions
 from iso.adjust.residuals import degrees_of_freedom, residuals_by_type
 from iso.adjust.result import AdjustmentResult, BiasEstimate, MountEstimate
 from iso.adjust.solve import solve
+from iso.adjust.start import data_start
 from iso.adjust.values import state_from_values, values_from_state
 from iso.errors import InputError
 from iso.keys import bias_key, boresight_key, calibration_key, gnss_shift_key, lever_arm_key, parse_key, pose_key
@@ -138,9 +139,17 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     layout = make_layout(block, options, calibration)
     clock.lap("layout")
     state0, dropped = initial_state(block, layout)
+    start = None
+    if options.start == "data":
+        start = data_start(block, layout, state0)
+        state0 = start.state
+        dropped = undetermined_points(block, layout, state0)
+        if not options.quiet:
+            print(f"iso adjust: {start.summary()}", file=sys.stderr)
     if dropped:
+        keep = ~np.isin(layout.point_ids.astype(str), np.asarray(dropped, dtype=str))
         layout = make_layout(block, options, calibration, drop_points=dropped)
-        state0, _ = initial_state(block, layout)
+        state0 = state0.with_(X_l=np.asarray(state0.X_l)[keep])
         if not options.quiet:
             print(f"iso adjust: {len(dropped)} tie points could not be triangulated and are left out",
                   file=sys.stderr)

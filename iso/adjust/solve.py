@@ -122,9 +122,11 @@ def _solver_error(exc: Exception, it: int) -> NumericalError:
 
 
 class _Eliminator:
-    """Multifrontal Cholesky and back-substitution; once GTSAM finds the system indeterminate (tight priors make
-    the normal equations badly conditioned even when the problem is well posed), QR on the Jacobians from then on,
-    which does not square the condition number. Returns (Bayes tree, step)."""
+    """Multifrontal Cholesky and back-substitution -> (Bayes tree, step). Where GTSAM finds the normal equations
+    indeterminate, QR on the Jacobians, which does not square the condition number (tight priors make the normal
+    equations badly conditioned even when the problem is well posed); if QR solves it, QR from then on. If QR
+    fails too, the system is singular at this point (QR is then of no help and, on a large block, many times
+    slower): NumericalError, and Cholesky again for the next system."""
 
     def __init__(self):
         self.qr = False
@@ -137,12 +139,15 @@ class _Eliminator:
                 tree = system.eliminateMultifrontal(ordering)
                 return tree, tree.optimize()
             except RuntimeError:
-                self.qr = True
+                pass
         try:
             tree = system.eliminateMultifrontal(ordering, gtsam.EliminateQR)
-            return tree, tree.optimize()
+            step = tree.optimize()
         except RuntimeError as exc:
+            self.qr = False
             raise _solver_error(exc, it) from exc
+        self.qr = True
+        return tree, step
 
 
 class _Damping:
@@ -264,6 +269,8 @@ def solve(graph, values, shared_keys, options, dof: int = 0, check_factors=None,
             trial = values.retract(delta)
             new_err = float(graph.error(trial))
             if math.isfinite(new_err) and new_err < err:
+                if singular is not None and err - new_err <= tol:
+                    raise singular  # singular where damping gains nothing more: a direction no data determine
                 break
             rejected += 1
             if lam > 0.0 and predicted <= tol:
