@@ -48,6 +48,17 @@ class Mount:
     boresight_deg: np.ndarray = field(default_factory=lambda: np.zeros(3))
     boresight_sigma_deg: float = 3.0
 
+    def __eq__(self, other) -> bool:
+        """Equal values (the arrays compared element by element)."""
+        if not isinstance(other, Mount):
+            return NotImplemented
+        return (np.array_equal(self.R_c2b, other.R_c2b) and np.array_equal(self.lever_arm_m, other.lever_arm_m)
+                and np.array_equal(self.boresight_deg, other.boresight_deg)
+                and self.lever_arm_sigma_m == other.lever_arm_sigma_m
+                and self.boresight_sigma_deg == other.boresight_sigma_deg)
+
+    __hash__ = None  # holds arrays
+
     def __post_init__(self):
         from iso.rotations import check_rotation
 
@@ -95,7 +106,15 @@ class GnssInsSettings:
 
 @dataclass(frozen=True)
 class ProjectConfig:
-    """The whole of project.toml (FORMAT.md), typed. ``origin`` is "auto" or (lat_deg, lon_deg, h_m)."""
+    """The whole of project.toml (FORMAT.md), typed. ``origin`` is "auto" or (lat_deg, lon_deg, h_m).
+
+    ``mount`` is the top-level ``[mount]``; ``mounts`` holds one :class:`Mount` per camera (same order as
+    ``cameras``): a camera's own ``[cameras.mount]`` merged over ``[mount]``, or ``[mount]`` itself. Not given, it
+    is ``(mount,) * len(cameras)``. With one camera it is always ``(mount,)`` (a single camera's own table is
+    merged into ``mount`` by the reader). Entries that are the top-level mount object follow it: after
+    ``dataclasses.replace(config, mount=m)`` (or with other cameras) they are ``m``, while a camera's own mount
+    stays as it is. Use :meth:`mount_of` for the mount of an image's camera.
+    """
 
     name: str
     cameras: tuple["Camera", ...]
@@ -107,6 +126,9 @@ class ProjectConfig:
     points_height: str = "ellipsoidal"
     sigma_px: float = 0.5
     format: str = "iso-project/1"
+    mounts: tuple[Mount, ...] = ()
+    #: The top-level mount the inherited entries of ``mounts`` were taken from (so that ``replace`` can follow it).
+    _mount_basis: Mount | None = field(default=None, repr=False, compare=False, kw_only=True)
 
     def __post_init__(self):
         if not self.cameras:
@@ -116,6 +138,35 @@ class ProjectConfig:
             raise InputError(f"camera names must be unique, got {names}")
         if not (np.isfinite(self.sigma_px) and self.sigma_px > 0):
             raise InputError(f"observations.sigma_px must be > 0, got {self.sigma_px}")
+        if not isinstance(self.mount, Mount):
+            raise InputError(f"mount must be a Mount, got {type(self.mount).__name__}")
+        n, basis = len(self.cameras), self._mount_basis
+        mounts = tuple(self.mounts)
+        if not mounts or (basis is not None and all(m is basis for m in mounts)):
+            mounts = (self.mount,) * n
+        elif basis is not None:
+            mounts = tuple(self.mount if m is basis else m for m in mounts)
+        if len(mounts) != n:
+            raise InputError(f"mounts has {len(mounts)} entries, expected one per camera ({n})")
+        for i, m in enumerate(mounts):
+            if not isinstance(m, Mount):
+                raise InputError(f"mounts[{i}] must be a Mount, got {type(m).__name__}")
+        if n == 1 and mounts[0] is not self.mount:
+            if mounts[0] != self.mount:
+                raise InputError("a project with one camera has one mount: mounts must be (mount,)")
+            mounts = (self.mount,)
+        object.__setattr__(self, "mounts", mounts)
+        object.__setattr__(self, "_mount_basis", self.mount)
+
+    def mount_of(self, camera_index: int) -> Mount:
+        """The mount of camera ``camera_index`` (an index into ``cameras``, as ``Images.camera`` holds)."""
+        return self.mounts[int(camera_index)]
+
+    @property
+    def has_camera_mounts(self) -> bool:
+        """Whether some camera's mount differs from the top-level ``[mount]`` (then project.toml needs
+        ``[cameras.mount]`` tables)."""
+        return any(m is not self.mount and m != self.mount for m in self.mounts)
 
     @property
     def report_crs(self) -> str:
@@ -131,12 +182,19 @@ class ProjectConfig:
 
 @dataclass(frozen=True)
 class Images:
-    """One row per exposure (images.csv), converted to the local frame.
+    """One row per image (images.csv), converted to the local frame.
 
     ``position_l``: GNSS/INS reference point in the local frame (m). ``lat_lon_h``: the same point, geodetic
     (deg, deg, m ellipsoidal). ``angles_deg``: the attitude angles as in the file, in the order of the project's
-    attitude convention. ``R_b2l``: the body-to-local rotation they mean (for opk/pok, through the nominal mount:
-    ``R_b^l = R_c^l M^T``). ``sigma_position_m``: east, north, up. ``sigma_attitude_deg``: per attitude column.
+    attitude convention. ``R_b2l``: the body-to-local rotation they mean (for opk/pok, through the nominal mount
+    of the row's camera: ``R_b^l = R_c^l M_c^T``). ``sigma_position_m``: east, north, up. ``sigma_attitude_deg``:
+    per attitude column.
+
+    ``exposure`` (N,) int64: the exposure (the GNSS/INS record) of each row, numbered 0, 1, ... in order of first
+    appearance; the images of a multi-camera rig taken at one instant share it, and share one GNSS/INS record
+    (their position and attitude values are that record's, repeated). Default ``arange(N)``: every image its own
+    exposure. Checked here: one camera at most once per exposure, and the same ``time_s`` and ``strip`` within an
+    exposure (the reader also checks that the positions and attitudes agree).
     """
 
     ids: np.ndarray
@@ -149,6 +207,7 @@ class Images:
     R_b2l: np.ndarray
     sigma_position_m: np.ndarray
     sigma_attitude_deg: np.ndarray
+    exposure: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.ids)
@@ -165,9 +224,48 @@ class Images:
                 raise InputError(f"images.{name} has {len(getattr(self, name))} rows, expected {n}")
         if len(set(self.ids.tolist())) != n:
             raise InputError("image ids must be unique")
+        self._set_exposure(n)
+
+    def _set_exposure(self, n: int):
+        exposure = np.arange(n, dtype=np.int64) if self.exposure is None else np.asarray(self.exposure)
+        if exposure.shape != (n,) or (n and not np.issubdtype(exposure.dtype, np.integer)):
+            raise InputError(f"images.exposure must be {n} integers, got shape {exposure.shape} of {exposure.dtype}")
+        exposure = _frozen_array(exposure, dtype=np.int64)
+        object.__setattr__(self, "exposure", exposure)
+        if n == 0:
+            return
+        values, first = np.unique(exposure, return_index=True)
+        if values[0] != 0 or values[-1] != len(values) - 1 or np.any(np.diff(first) <= 0):
+            raise InputError("images.exposure must number the exposures 0, 1, 2, ... in order of first appearance")
+        ref = first[exposure]  # each row's exposure's first row
+        order = np.lexsort((np.arange(n), self.camera, exposure))
+        twice = (exposure[order][1:] == exposure[order][:-1]) & (self.camera[order][1:] == self.camera[order][:-1])
+        if np.any(twice):
+            row, other = int(order[1:][twice][0]), int(order[:-1][twice][0])
+            raise InputError(f"images {self.ids[other]!r} and {self.ids[row]!r} are of the same camera and the same "
+                             f"exposure; a camera takes one image per exposure")
+        for name in ("time_s", "strip"):
+            values = getattr(self, name)
+            bad = values != values[ref]
+            if np.any(bad):
+                row = int(np.argmax(bad))
+                raise InputError(f"image {self.ids[row]!r} has another {name} ({values[row]!r}) than image "
+                                 f"{self.ids[ref[row]]!r} ({values[ref[row]]!r}) of the same exposure")
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    @property
+    def n_exposures(self) -> int:
+        """Number of exposures (GNSS/INS records)."""
+        return int(self.exposure.max()) + 1 if len(self.exposure) else 0
+
+    @property
+    def exposure_rows(self) -> np.ndarray:
+        """(E,) int64: the reference row of each exposure, its first row. Its GNSS/INS values (position_l, R_b2l,
+        sigma_*) stand for the exposure: one record serves all its images."""
+        _, first = np.unique(self.exposure, return_index=True)
+        return first.astype(np.int64)
 
     def index(self, image_id: str) -> int:
         hits = np.flatnonzero(self.ids == image_id)

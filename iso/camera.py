@@ -37,6 +37,22 @@ _UNDISTORT_MAX_ITER = 50
 #: Convergence of the inversion: size of the last Newton step in normalised units, relative to max(1, |xd|).
 _UNDISTORT_TOL = 1e-12
 
+#: Pixel pitches real cameras have, mm: 0.5 um (the smallest phone sensors have ~0.6 um) to 50 um (thermal
+#: microbolometers have 12-25 um, the oldest 50 um). Outside it, the value is in another unit (um or m, a factor
+#: 1000 off) and :class:`Camera` refuses it.
+PIXEL_MM_RANGE = (0.0005, 0.05)
+#: Focal lengths real lenses have, mm: 0.3 mm (micro cameras with a 0.35 mm sensor; phone ultra-wides have
+#: 1.5 mm, UAV cameras 4-35 mm) to 2000 mm (the longest telephoto lenses; aerial cameras have 30-300 mm).
+#: A value in um or m (a factor 1000 off) falls outside for every lens shorter than 300 mm; the field-of-view
+#: check below catches the rest.
+FOCAL_MM_RANGE = (0.3, 2000.0)
+#: Horizontal fields of view ``2 atan(w / 2 f)`` a frame camera of this model can have, degrees: 1 deg (a 2000 mm
+#: lens on a 35 mm sensor is 1.03 deg) to 170 deg (a pinhole with Brown distortion cannot image 180 deg; real
+#: rectilinear lenses stop near 120 deg).
+FOV_DEG_RANGE = (1.0, 170.0)
+#: The unit mistakes the messages suggest: (factor from the value given to mm, the unit it was then given in).
+_UNIT_GUESSES = ((1e-3, "um"), (1e3, "m"))
+
 _DISTORTION = ("k1", "k2", "k3", "p1", "p2")
 _TOML_KEYS = ("name", "width_px", "height_px", "focal_px", "focal_mm", "pixel_mm", "cx_px", "cy_px") + _DISTORTION
 
@@ -61,12 +77,46 @@ def _positive_int(value, column: str) -> int:
     return int(value)
 
 
+def _unit_hint(key: str, value: float, lo: float, hi: float) -> str:
+    """``": did you mean key = X (value um)?"`` when a factor 1000 brings ``value`` into [lo, hi], else ""."""
+    for factor, unit in _UNIT_GUESSES:
+        if lo <= value * factor <= hi:
+            return f": did you mean {key} = {value * factor:.6g} ({value:g} {unit})?"
+    return ""
+
+
+def _range_problem(key: str, value: float, lo: float, hi: float, what: str) -> str | None:
+    """The message for a length outside what cameras have (the key, the value, the likely mistake), or None."""
+    if lo <= value <= hi:
+        return None
+    return (f"{key} = {value:g} is {value:g} mm; {what} are {lo:g}-{hi:g} mm"
+            f"{_unit_hint(key, value, lo, hi) or ': check the unit'}")
+
+
+def horizontal_fov_deg(width_px: int, focal_px: float) -> float:
+    """The horizontal field of view of a pinhole camera, degrees: ``2 atan(w / 2 f)``."""
+    return math.degrees(2.0 * math.atan(width_px / (2.0 * focal_px)))
+
+
+def _fov_problem(width_px: int, focal_px: float, given: str, hints: tuple[str, str]) -> str | None:
+    """The message for a field of view no frame camera has: ``given`` says how the focal length was given,
+    ``hints`` the likely mistake when the field is too wide and when it is too narrow."""
+    fov = horizontal_fov_deg(width_px, focal_px)
+    lo, hi = FOV_DEG_RANGE
+    if lo <= fov <= hi:
+        return None
+    return (f"{given} gives a horizontal field of view of {fov:.3g} deg (2 atan(w / 2 f), w = {width_px} px); "
+            f"frame cameras have {lo:g}-{hi:g} deg: {hints[0] if fov > hi else hints[1]}")
+
+
 @dataclass(frozen=True)
 class Camera:
     """A frame camera: square pixels, no skew, Brown/OpenCV distortion (see the module docstring).
 
     ``focal_px`` (f) and the principal point ``(cx_px, cy_px)`` are in pixels; ``pixel_mm`` (pixel pitch, mm) is
-    optional and only needed for photo coordinates in mm. Validated on construction (InputError naming the field).
+    optional and only needed for photo coordinates in mm. Validated on construction (InputError naming the field),
+    with what real cameras have: ``pixel_mm`` in :data:`PIXEL_MM_RANGE` and a horizontal field of view in
+    :data:`FOV_DEG_RANGE` (a value outside is a unit mistake; the message suggests the likely one).
     """
 
     name: str
@@ -95,22 +145,46 @@ class Camera:
             pix = _real(self.pixel_mm, "pixel_mm")
             if pix <= 0.0:
                 raise InputError(f"pixel size must be > 0, got {pix}", column="pixel_mm")
+            problem = _range_problem("pixel_mm", pix, *PIXEL_MM_RANGE, "camera pixels")
+            if problem:
+                raise InputError(problem, column="pixel_mm")
             object.__setattr__(self, "pixel_mm", pix)
         for key, size in (("cx_px", self.width_px), ("cy_px", self.height_px)):
             if not -0.5 <= getattr(self, key) <= size - 0.5:
                 raise InputError(f"principal point {getattr(self, key)} lies outside the image [-0.5, {size - 0.5}]",
                                  column=key)
+        problem = _fov_problem(self.width_px, self.focal_px, f"focal_px = {self.focal_px:g}",
+                               (f"is it the focal length in mm (then give focal_mm = {self.focal_px:g} with "
+                                f"pixel_mm)?", "focal_px is in pixels: is it in another unit?"))
+        if problem:
+            raise InputError(problem, column="focal_px")
 
     # ------------------------------------------------------------------------------------------- constructors
     @classmethod
     def from_focal_mm(cls, name: str, width_px: int, height_px: int, focal_mm: float, pixel_mm: float,
                       cx_px: float, cy_px: float, **distortion: float) -> "Camera":
-        """A camera from a focal length and a pixel pitch, both in mm (``focal_px = focal_mm / pixel_mm``)."""
+        """A camera from a focal length and a pixel pitch, both in mm (``focal_px = focal_mm / pixel_mm``).
+
+        Beyond :class:`Camera`'s checks: ``focal_mm`` in :data:`FOCAL_MM_RANGE`, and the errors name the key given
+        (``focal_mm``, ``pixel_mm``), pixel pitch first (a pitch in um makes any focal length look wrong).
+        """
         focal_mm = _real(focal_mm, "focal_mm")
         pixel_mm = _real(pixel_mm, "pixel_mm")
         for key, value in (("focal_mm", focal_mm), ("pixel_mm", pixel_mm)):
             if value <= 0.0:
                 raise InputError(f"must be > 0, got {value}", column=key)
+        for key, value, limits, what in (("pixel_mm", pixel_mm, PIXEL_MM_RANGE, "camera pixels"),
+                                         ("focal_mm", focal_mm, FOCAL_MM_RANGE, "camera focal lengths")):
+            problem = _range_problem(key, value, *limits, what)
+            if problem:
+                raise InputError(problem, column=key)
+        if isinstance(width_px, numbers.Integral) and not isinstance(width_px, bool) and width_px > 0:
+            problem = _fov_problem(int(width_px), focal_mm / pixel_mm,
+                                   f"focal_mm = {focal_mm:g} with pixel_mm = {pixel_mm:g} (focal_px = "
+                                   f"{focal_mm / pixel_mm:.6g})",
+                                   ("is focal_mm in m or cm?", "is focal_mm in um, or pixel_mm too small?"))
+            if problem:
+                raise InputError(problem, column="focal_mm")
         return cls(name, width_px, height_px, focal_mm / pixel_mm, cx_px, cy_px, pixel_mm=pixel_mm, **distortion)
 
     @classmethod

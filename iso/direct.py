@@ -397,13 +397,26 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
     res = resect_block(block, max_sigma_rot_deg=MAX_SIGMA_ROT_DEG if max_sigma_rot_deg is None
                        else max_sigma_rot_deg, cameras=[cam_index])
     if len(res) == 0:
-        reasons = "; ".join(f"{s.image_id}: {s.reason}" for s in res.skipped[:5])
-        raise NumericalError(f"no image of camera {camera!r} could be resected ({reasons})")
+        from iso.resection import MIN_GCPS
+
+        enough = [s for s in res.skipped if s.n_gcps >= MIN_GCPS]
+        reasons = "; ".join(f"{s.image_id}: {s.reason}" for s in (enough or res.skipped)[:5])
+        raise NumericalError(
+            f"no image of camera {camera!r} could be resected: its {len(res.skipped)} image(s) hold "
+            f"{sum(s.n_gcps for s in res.skipped)} GCP measurement(s) (check points are never used), "
+            f"{len(enough)} image(s) see >= {MIN_GCPS} GCPs" + (f" and every one was rejected ({reasons})" if enough
+                                                                 else f" ({reasons})"))
     imgs, M, gi = block.images, cfg.mount.R_c2b, cfg.gnss_ins
     res = _gate_on_prior_boresight(res, imgs.R_b2l, M, cfg.mount)
     if len(res) == 0:
+        from iso.resection import MIN_GCPS
+
+        tried = [s for s in res.skipped if s.n_gcps >= MIN_GCPS]  # the rejected resections come last
+        reasons = "; ".join(f"{s.image_id}: {s.reason}" for s in tried[-3:])
         raise NumericalError(f"no resection of camera {camera!r} agrees with its INS attitude and the a priori "
-                             f"boresight ({res.skipped[0].reason})")
+                             f"boresight: {len(tried)} image(s) see >= {MIN_GCPS} GCPs and every one was rejected "
+                             f"({reasons}); GCPs far from where the GNSS/INS puts the images (points in a wrong CRS?) "
+                             f"or a wrong mount do this")
     idx = res.image_index
     gain, cov_gcp = _gcp_coupling(res.resections, rotation=True)
     bias_gain, cov_bias = ins_bias_nuisance(gi.attitude_bias, gi.attitude_bias_sigma_deg,

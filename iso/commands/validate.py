@@ -1,6 +1,8 @@
 """``iso validate PROJECT [--json]``: read and check a project folder, print what it holds and what looks odd.
 
-Exit 0 when the folder is valid (warnings do not fail it); bad input exits 2 with one line on stderr (cli.py).
+Exit 0 when the folder is valid (warnings do not fail it); bad input exits 2 with one line on stderr (cli.py),
+including the plausibility errors of :mod:`iso.project.plausibility` (points in a wrong CRS, attitudes in
+radians), which :func:`iso.project.load_project` raises for every command.
 """
 
 from __future__ import annotations
@@ -20,7 +22,15 @@ def register(subparsers):
 
 
 def sanity_warnings(block) -> list[str]:
-    """Things that are valid but probably not meant: weakly observed points, images without measurements."""
+    """Things that are valid but probably not meant: weakly observed points, images without measurements, and the
+    warnings of :func:`iso.project.plausibility.check_plausible` (a few surveyed points far from the images that
+    measure them, a GNSS offset against the surveyed points, headings that may be radians).
+
+    ``load_project`` ran the plausibility checks already, for their errors, and dropped their warnings; they run
+    again here (0.1-0.3 s for 2,000 images and 400,000 observations).
+    """
+    from iso.project.plausibility import check_plausible
+
     obs = block.observations
     images_of: dict[str, set] = {}
     for i, p in zip(obs.image_index.tolist(), obs.point_id.tolist()):
@@ -42,7 +52,7 @@ def sanity_warnings(block) -> list[str]:
     empty = block.images.ids[counts == 0].tolist()
     if empty:
         out.append(f"{len(empty)} image(s) with no observations: {_some(empty)}")
-    return out
+    return out + check_plausible(block)
 
 
 def _some(ids: list, k: int = 5) -> str:

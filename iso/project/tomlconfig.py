@@ -8,14 +8,18 @@ Schema (every other key or table is an error; every error names the file, the ke
   With ``[[cameras]]`` every camera needs a ``name`` and images.csv a ``camera`` column.
 * ``[mount]``: ``nominal`` (3x3 rotation R_c^b, default the nadir mount ``R_C2B_NADIR``), ``lever_arm_m``
   (default [0, 0, 0]), ``lever_arm_sigma_m`` (0.01), ``boresight_deg`` ([0, 0, 0]), ``boresight_sigma_deg`` (3.0).
+* ``[cameras.mount]`` (after a ``[[cameras]]`` table: that camera's own mount): the keys of ``[mount]``, each
+  optional; a key it leaves out comes from ``[mount]`` (then the defaults). A camera without one is on ``[mount]``.
+  With a single ``[[cameras]]`` its table is merged into the project's mount. ``[camera]`` takes none (its mount
+  is ``[mount]``).
 * ``[gnss_ins]`` (required): ``position_crs`` and ``attitude`` (both required: a wrong guess would be silent);
   ``position_sigma_m``, ``attitude_sigma_deg``, ``attitude_bias``, ``attitude_bias_sigma_deg``,
   ``attitude_bias_walk_deg_per_sqrt_s`` with the defaults of :class:`iso.block.GnssInsSettings`.
 * ``[points]`` (required): ``crs`` (required), ``height`` (only "ellipsoidal", the default).
 * ``[observations]``: ``sigma_px`` (0.5).
 
-Key paths are dotted; an array of tables is indexed from 0 (``cameras[1].focal_px``). A missing key is reported
-at the line of its table's header (no line for a missing top-level key).
+Key paths are dotted; an array of tables is indexed from 0 (``cameras[1].focal_px``, ``cameras[1].mount.nominal``).
+A missing key is reported at the line of its table's header (no line for a missing top-level key).
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ def key_lines(text: str) -> dict[str, int]:
     """
     lines: dict[str, int] = {}
     prefix: list[str] = []
-    counts: dict[str, int] = {}
+    counts: dict[str, int] = {}  # array of tables (its path, parents indexed) -> number of elements so far
     depth, in_string = 0, None
     for number, line in enumerate(text.split("\n"), start=1):
         if in_string is not None:
@@ -70,12 +74,18 @@ def key_lines(text: str) -> dict[str, int]:
             header = _HEADER.match(line)
             if header and not _KEY.match(line):
                 parts = _dotted(header.group(2))
-                name = ".".join(parts)
-                if header.group(1) == "[[":
-                    index = counts.get(name, 0)
-                    counts[name] = index + 1
-                    parts = parts[:-1] + [f"{parts[-1]}[{index}]"]
-                prefix = parts
+                resolved: list[str] = []  # a table below an array of tables belongs to its last element
+                for k, part in enumerate(parts):
+                    name = ".".join(resolved + [part])
+                    if header.group(1) == "[[" and k == len(parts) - 1:
+                        index = counts.get(name, 0)
+                        counts[name] = index + 1
+                        resolved.append(f"{part}[{index}]")
+                    elif name in counts:
+                        resolved.append(f"{part}[{counts[name] - 1}]")
+                    else:
+                        resolved.append(part)
+                prefix = resolved
                 lines.setdefault(".".join(prefix), number)
                 continue
             key = _KEY.match(line)
@@ -193,18 +203,46 @@ def _cameras(check: _Checker, data: dict):
         if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
             raise check.error("must be an array of tables [[cameras]]", "cameras")
         prefixes = [f"cameras[{i}]" for i in range(len(tables))]
-    cameras = []
+    cameras, own_mounts = [], []
     for table, prefix in zip(tables, prefixes):
         if prefix != "camera" and "name" not in table:
             raise InputError("missing key (each of several cameras needs a name)", file=check.path,
                              line=check.line_of(prefix), column=f"{prefix}.name")
+        table = dict(table)
+        own = table.pop("mount", None)
+        if own is not None:
+            if prefix == "camera":
+                raise check.error("a single [camera] has no mount table of its own: its mount is [mount] "
+                                  "([cameras.mount] belongs to a [[cameras]] table)", "camera.mount")
+            if not isinstance(own, dict):
+                raise check.error(f"must be a table [cameras.mount], got {type(own).__name__}", f"{prefix}.mount")
+            check.no_unknown(own, f"{prefix}.mount", _TABLE_KEYS["mount"])
+        own_mounts.append(own)
         try:
             cameras.append(Camera.from_toml_table(table, file=check.path, key_prefix=prefix))
         except InputError as err:
             raise check.relocate(err, prefix) from None
         if cameras[-1].name in [c.name for c in cameras[:-1]]:
             raise check.error(f"camera name {cameras[-1].name!r} appears twice", f"{prefix}.name")
-    return tuple(cameras), "cameras" in data
+    return tuple(cameras), "cameras" in data, own_mounts
+
+
+def _mount(check: _Checker, table: dict, prefix: str, base: Mount | None) -> Mount:
+    """A [mount] table (``base`` None: its keys over the defaults) or a [cameras.mount] table (over ``base``)."""
+    from iso.rotations import R_C2B_NADIR
+
+    def get(key, kind, default):
+        return check.value(table, prefix, key, kind, default if base is None else getattr(base, key))
+
+    try:
+        return Mount(
+            R_c2b=check.value(table, prefix, "nominal", "mat33", R_C2B_NADIR if base is None else base.R_c2b),
+            lever_arm_m=get("lever_arm_m", "vec3", np.zeros(3)),
+            lever_arm_sigma_m=get("lever_arm_sigma_m", "float>=0", 0.01),
+            boresight_deg=get("boresight_deg", "vec3", np.zeros(3)),
+            boresight_sigma_deg=get("boresight_sigma_deg", "float>=0", 3.0))
+    except InputError as err:
+        raise check.relocate(err, f"{prefix}.nominal") from None
 
 
 def _origin(check: _Checker, frame: dict):
@@ -238,24 +276,18 @@ def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
         raise check.error(f"unsupported format {fmt!r}; this iso reads {FORMAT_VERSION!r}", "format")
     name = check.value(data, "", "name", "str", path.resolve().parent.name or "project")
     frame = check.table(data, "frame", _TABLE_KEYS["frame"])
-    cameras, several = _cameras(check, data)
+    cameras, several, own_mounts = _cameras(check, data)
     mount = check.table(data, "mount", _TABLE_KEYS["mount"])
     gnss = check.table(data, "gnss_ins", _TABLE_KEYS["gnss_ins"], required=True)
     points = check.table(data, "points", _TABLE_KEYS["points"], required=True)
     obs = check.table(data, "observations", _TABLE_KEYS["observations"])
 
-    from iso.rotations import R_C2B_NADIR
-
     defaults = GnssInsSettings()
-    try:
-        mount_rec = Mount(
-            R_c2b=check.value(mount, "mount", "nominal", "mat33", R_C2B_NADIR),
-            lever_arm_m=check.value(mount, "mount", "lever_arm_m", "vec3", np.zeros(3)),
-            lever_arm_sigma_m=check.value(mount, "mount", "lever_arm_sigma_m", "float>=0", 0.01),
-            boresight_deg=check.value(mount, "mount", "boresight_deg", "vec3", np.zeros(3)),
-            boresight_sigma_deg=check.value(mount, "mount", "boresight_sigma_deg", "float>=0", 3.0))
-    except InputError as err:
-        raise check.relocate(err, "mount.nominal") from None
+    mount_rec = _mount(check, mount, "mount", None)
+    mounts = tuple(mount_rec if own is None else _mount(check, own, f"cameras[{i}].mount", mount_rec)
+                   for i, own in enumerate(own_mounts))
+    if len(mounts) == 1:  # one camera: its own table is the project's mount
+        mount_rec = mounts[0]
     attitude = check.value(gnss, "gnss_ins", "attitude", "str")
     if attitude not in ATTITUDE_CONVENTIONS:
         raise check.error(f"must be one of {', '.join(ATTITUDE_CONVENTIONS)}, got {attitude!r}", "gnss_ins.attitude")
@@ -280,5 +312,6 @@ def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
     config = ProjectConfig(
         name=name, cameras=cameras, mount=mount_rec, gnss_ins=gnss_rec, origin=_origin(check, frame),
         output_crs=check.crs(frame, "frame", "output_crs", None), points_crs=check.crs(points, "points", "crs"),
-        points_height=height, sigma_px=check.value(obs, "observations", "sigma_px", "float>0", 0.5))
+        points_height=height, sigma_px=check.value(obs, "observations", "sigma_px", "float>0", 0.5),
+        mounts=mounts)
     return config, several

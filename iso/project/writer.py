@@ -9,6 +9,12 @@ consistently). Numbers are written with ``repr`` (shortest exact round trip of a
 With ``origin = "auto"`` the reader rebuilds the frame from the image positions; if the block's frame is not that
 frame (more than :data:`ORIGIN_ATOL_M` apart), its origin is written explicitly so that the round trip holds.
 Per-image and per-observation σ columns are written only where some value differs from the project default.
+
+Several cameras: each camera's own mount is written as a ``[cameras.mount]`` table after its ``[[cameras]]`` (every
+key) when some camera's mount differs from ``[mount]``; the ``exposure`` column (ids ``0001``, ``0002``, ... in the
+block's exposure order) when some exposure has several images, or when rows of different cameras share a
+``time_s`` but not an exposure (which the reader would otherwise join). For opk/pok each row's camera attitude is
+written through its own camera's nominal mount.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import numpy as np
 from iso.block import Block, ProjectConfig
 from iso.errors import InputError
 from iso.project.csvtable import write_csv
-from iso.project.reader import SIGMA_XYZ, XYZ, attitude_columns
+from iso.project.reader import SIGMA_XYZ, XYZ, attitude_columns, exposures_from_times
 from iso.project.tomlconfig import FORMAT_VERSION
 
 #: Distance between the block's frame origin and the "auto" origin above which the origin is written explicitly.
@@ -72,11 +78,12 @@ def project_toml_text(block: Block) -> str:
     lines = [f"format = {_toml_value(FORMAT_VERSION)}", f"name = {_toml_value(config.name)}"]
     lines += _table("[frame]", {"origin": _origin_to_write(block), "output_crs": config.output_crs})
     header = "[camera]" if len(config.cameras) == 1 else "[[cameras]]"
-    for cam in config.cameras:
+    own = len(config.cameras) > 1 and config.has_camera_mounts
+    for i, cam in enumerate(config.cameras):
         lines += _table(header, cam.intrinsics_dict())
-    lines += _table("[mount]", {"nominal": m.R_c2b, "lever_arm_m": m.lever_arm_m,
-                                "lever_arm_sigma_m": m.lever_arm_sigma_m, "boresight_deg": m.boresight_deg,
-                                "boresight_sigma_deg": m.boresight_sigma_deg})
+        if own:
+            lines += _table("[cameras.mount]", _mount_items(config.mount_of(i)))
+    lines += _table("[mount]", _mount_items(m))
     lines += _table("[gnss_ins]", {"position_crs": g.position_crs, "attitude": g.attitude,
                                    "position_sigma_m": g.position_sigma_m, "attitude_sigma_deg": g.attitude_sigma_deg,
                                    "attitude_bias": g.attitude_bias, "attitude_bias_sigma_deg": g.attitude_bias_sigma_deg,
@@ -84,6 +91,11 @@ def project_toml_text(block: Block) -> str:
     lines += _table("[points]", {"crs": config.points_crs, "height": config.points_height})
     lines += _table("[observations]", {"sigma_px": config.sigma_px})
     return "\n".join(lines) + "\n"
+
+
+def _mount_items(m) -> dict:
+    return {"nominal": m.R_c2b, "lever_arm_m": m.lever_arm_m, "lever_arm_sigma_m": m.lever_arm_sigma_m,
+            "boresight_deg": m.boresight_deg, "boresight_sigma_deg": m.boresight_sigma_deg}
 
 
 def _fmt(values: np.ndarray) -> list[str]:
@@ -110,7 +122,8 @@ def _image_table(block: Block) -> tuple[list[str], list[list[str]]]:
         R_b2n = np.swapaxes(frame.R_n2l(lat, lon), -1, -2) @ images.R_b2l
         angles = rph_deg_from_rot(R_b2n)
     else:
-        R_c2crs = np.swapaxes(frame.R_crs2l(crs, xyz), -1, -2) @ images.R_b2l @ config.mount.R_c2b
+        M = np.stack([mount.R_c2b for mount in config.mounts])[images.camera]
+        R_c2crs = np.swapaxes(frame.R_crs2l(crs, xyz), -1, -2) @ images.R_b2l @ M
         angles = angles_deg_from_rot(convention, R_c2crs)
     angle_cols = attitude_columns(config)
     header = ["image", "time_s", "strip"]
@@ -118,6 +131,11 @@ def _image_table(block: Block) -> tuple[list[str], list[list[str]]]:
     if len(config.cameras) > 1:
         header.append("camera")
         columns.append([config.cameras[i].name for i in images.camera.tolist()])
+    if images.n_exposures < len(images) or not np.array_equal(
+            images.exposure, exposures_from_times(images.time_s, images.camera, len(config.cameras))):
+        width = max(4, len(str(images.n_exposures)))
+        header.append("exposure")
+        columns.append([f"{e + 1:0{width}d}" for e in images.exposure.tolist()])
     header += list(XYZ) + list(angle_cols)
     columns += [_fmt(xyz[:, j]) for j in range(3)] + [_fmt(np.reshape(a, -1)) for a in angles]
     for names, values, defaults in (

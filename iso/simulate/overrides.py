@@ -1,7 +1,9 @@
 """Change simulator settings by dotted keys, as ``iso simulate --set key=value`` gives them.
 
 Values are TOML literals (``6``, ``0.02``, ``[0.02, 0.02, 0.03]``, ``true``, ``"opk"``); a bare word is a string;
-``none`` clears an optional value. A 3-vector setting also takes one number for all three components. An
+``none`` clears an optional value. A 3-vector setting also takes one number for all three components; a list of
+3-vectors (``rig.boresights_deg=[[1, -1, 0.5], [0, 0, 0]]``) a list of them; a list of texts also bare words
+(``rig.cameras=[nadir, forward-45]``). An
 unknown key, a value of the wrong type or an impossible value is an :class:`InputError` whose column is the key.
 """
 
@@ -74,6 +76,16 @@ def _coerce(key: str, value, hint):
     if typing.get_origin(hint) is tuple:
         variable = len(args) == 2 and args[1] is Ellipsis
         n = None if variable else len(args)
+        if args and args[0] is str:  # a list of texts; a bare "[a, b]" or "a, b" is split at the commas
+            if isinstance(value, str):
+                value = [w.strip().strip("\"'") for w in value.strip().strip("[]").split(",") if w.strip()]
+            if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+                raise bad("a list of texts")
+            return tuple(value)
+        if args and typing.get_origin(args[0]) is tuple:  # a list of vectors, e.g. one per camera
+            if not isinstance(value, list):
+                raise bad("a list of lists of numbers")
+            return tuple(_coerce(key, x, args[0]) for x in value)
         if isinstance(value, numbers.Real) and not isinstance(value, bool) and n is not None:
             value = [value] * n  # one number for every component
         if not isinstance(value, list) or (n is not None and len(value) != n):

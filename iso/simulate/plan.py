@@ -18,23 +18,87 @@ Tracks and headings are azimuths in l, clockwise from l's north (y), in radians 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
+from iso.errors import InputError
 from iso.simulate.settings import CameraSettings, PlanSettings
 
 GRAVITY_M_S2 = 9.80665
 #: Mean Earth radius for the curvature drop of the tangent plane (m); the drop at 5 km is 2 m, and this
 #: radius differs from the local one by < 0.5%, i.e. < 1 cm there.
 EARTH_RADIUS_M = 6371000.0
-#: The nominal mounts ``R_c^b`` by name (settings ``mount.nominal``): nadir with the image top towards the nose
-#: (CONVENTIONS.md §2d), towards the tail, or with the image x axis forward (NovAtel's "conventional" frame).
+_NADIR = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+#: Oblique mounts: the nadir camera turned about a body axis, by the sign that tilts its optical axis (body +z,
+#: down, for the nadir camera) towards the nose, the tail, the left or the right wing.
+OBLIQUE_AXES = {"forward": (1, +1.0), "aft": (1, -1.0), "left": (0, +1.0), "right": (0, -1.0)}
+#: Largest oblique tilt from nadir (deg): beyond it the upper image border nears the horizon.
+MAX_OBLIQUE_TILT_DEG = 60.0
+_OBLIQUE = re.compile(r"^(forward|aft|left|right)-(\d+(?:\.\d+)?)$")
+
+
+def _body_axis_rotation(axis: int, angle_deg: float) -> np.ndarray:
+    """Active right-handed rotation about body axis ``axis`` (0 forward x, 1 right y), exact at 45 deg."""
+    t = math.radians(angle_deg)
+    c, s = (math.sqrt(0.5), math.copysign(math.sqrt(0.5), t)) if abs(angle_deg) == 45.0 else (math.cos(t), math.sin(t))
+    if axis == 0:
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def oblique_mount(direction: str, tilt_deg: float) -> np.ndarray:
+    """``R_c^b`` of a camera tilted ``tilt_deg`` from nadir towards ``direction`` (forward, aft, left, right).
+
+    The nadir mount (image top towards the nose) turned about the body's right axis (forward/aft: ``Ry(+-tilt)``)
+    or forward axis (left/right: ``Rx(+-tilt)``), ``R_c^b = R_axis M_nadir``; the image axes turn with it. The
+    optical axis (camera -z) in body axes is then (sin t, 0, cos t) forward, (-sin t, 0, cos t) aft,
+    (0, -sin t, cos t) left and (0, sin t, cos t) right.
+    """
+    if direction not in OBLIQUE_AXES:
+        raise InputError(f"oblique direction must be one of {', '.join(OBLIQUE_AXES)}, got {direction!r}")
+    if not 0.0 <= tilt_deg <= MAX_OBLIQUE_TILT_DEG:
+        raise InputError(f"oblique tilt must be in [0, {MAX_OBLIQUE_TILT_DEG:g}] deg, got {tilt_deg!r}")
+    axis, sign = OBLIQUE_AXES[direction]
+    return _body_axis_rotation(axis, sign * tilt_deg) @ _NADIR
+
+
+#: The nominal mounts ``R_c^b`` by name (settings ``mount.nominal``, ``rig.cameras``): nadir with the image top
+#: towards the nose (CONVENTIONS.md §2d), towards the tail, or with the image x axis forward (NovAtel's
+#: "conventional" frame); and the 45 deg obliques of a five-camera rig (:func:`oblique_mount`). Any other tilt
+#: is named ``<direction>-<degrees>`` (``forward-30``; :func:`mount_matrix`).
 MOUNT_MATRICES = {
-    "nadir": np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]),
+    "nadir": _NADIR.copy(),
     "nadir-top-aft": np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]),
     "nadir-x-forward": np.diag([1.0, -1.0, -1.0]),
+    "forward-45": oblique_mount("forward", 45.0),
+    "aft-45": oblique_mount("aft", 45.0),
+    "left-45": oblique_mount("left", 45.0),
+    "right-45": oblique_mount("right", 45.0),
 }
+
+
+def mount_problem(name) -> str | None:
+    """None if ``name`` is a mount :func:`mount_matrix` knows, else what a mount name must be."""
+    if name in MOUNT_MATRICES:
+        return None
+    found = _OBLIQUE.match(name) if isinstance(name, str) else None
+    if found and 0.0 <= float(found.group(2)) <= MAX_OBLIQUE_TILT_DEG:
+        return None
+    return (f"must be one of {', '.join(MOUNT_MATRICES)}, or <forward|aft|left|right>-<tilt from nadir, deg, at "
+            f"most {MAX_OBLIQUE_TILT_DEG:g}>")
+
+
+def mount_matrix(name: str) -> np.ndarray:
+    """``R_c^b`` of the mount ``name``: a name of :data:`MOUNT_MATRICES` or ``<direction>-<tilt_deg>``."""
+    if name in MOUNT_MATRICES:
+        return MOUNT_MATRICES[name].copy()
+    problem = mount_problem(name)
+    if problem:
+        raise InputError(f"mount {problem}, got {name!r}")
+    direction, tilt = _OBLIQUE.match(name).groups()
+    return oblique_mount(direction, float(tilt))
 
 
 @dataclass(frozen=True)
@@ -74,9 +138,13 @@ class FlightPlan:
 
 
 def footprint_per_height(camera: CameraSettings, nominal: str) -> tuple[float, float]:
-    """Ground footprint of a level nadir image per metre of height: (along track, across track)."""
+    """Ground footprint of a level nadir image per metre of height: (along track, across track).
+
+    For a tilted mount, the footprint the camera would have looking straight down with its image axes as they are
+    turned about the tilt axis (the plan of a rig comes from its first, usually nadir, camera; obliques see what
+    they see)."""
     width_mm, height_mm = camera.width_px * camera.pixel_mm, camera.height_px * camera.pixel_mm
-    image_x_along = abs(MOUNT_MATRICES[nominal][0, 0]) > 0.5  # the image x axis points (back or) forward
+    image_x_along = abs(mount_matrix(nominal)[0, 0]) > 0.5  # the image x axis points (back or) forward
     along_mm, across_mm = (width_mm, height_mm) if image_x_along else (height_mm, width_mm)
     return along_mm / camera.focal_mm, across_mm / camera.focal_mm
 

@@ -7,7 +7,7 @@ can be changed key by key (:func:`iso.simulate.overrides.apply_overrides`).
 from iso.errors import InputError
 from iso.simulate.settings import (
     CameraSettings, DynamicsSettings, GnssSettings, InsSettings, MountSettings, ObservationSettings, PlanSettings,
-    PointSettings, ProductionSettings, Settings, SiteSettings, TerrainSettings,
+    PointSettings, ProductionSettings, RigSettings, Settings, SiteSettings, TerrainSettings,
 )
 
 #: The boresight Zhao & Qi estimated for their Anshun flight (ax, ay, az), paper convention, degrees.
@@ -150,7 +150,74 @@ def survey() -> Settings:
     )
 
 
-PRESETS = {"anshun": anshun, "uav-rtk": uav_rtk, "survey": survey}
+#: The five cameras of :func:`oblique_rig`: name, mount, true boresight (paper convention, deg), true lever arm
+#: (camera centre minus GNSS/INS reference point, body FRD axes, m), focal length (mm).
+OBLIQUE_RIG_CAMERAS = (
+    ("nadir", "nadir", (1.2, -1.5, 1.8), (0.05, 0.0, 0.10), 50.0),
+    ("forward", "forward-45", (-1.6, 1.1, -1.3), (0.22, 0.0, 0.06), 80.0),
+    ("aft", "aft-45", (1.9, 1.4, -1.1), (-0.12, 0.0, 0.06), 80.0),
+    ("left", "left-45", (-1.3, -1.8, 1.5), (0.05, -0.17, 0.06), 80.0),
+    ("right", "right-45", (1.5, 1.2, 1.9), (0.05, 0.17, 0.06), 80.0),
+)
+
+
+def oblique_rig() -> Settings:
+    """A five-camera oblique rig on one navigation-grade INS (assumed: the class of the IGI Penta-DigiCAM, the
+    Leica RCD30 Oblique or the SHARE rigs; the numbers are plausible, not a data sheet).
+
+    Five heads with the same 8176 x 6132 px sensor at 6 um: a nadir camera with a 50 mm lens (image top towards
+    the nose) and four obliques with 80 mm lenses tilted 45 deg from nadir towards the nose, the tail, the left
+    and the right wing (``forward-45`` ... ``right-45``: the nadir mount turned about the body's right or forward
+    axis, so their image axes turn with it). Each head has its own boresight of 1-2 deg per angle, different
+    for every camera (nadir (1.2, -1.5, 1.8), forward (-1.6, 1.1, -1.3), aft (1.9, 1.4, -1.1), left (-1.3, -1.8,
+    1.5), right (1.5, 1.2, 1.9) deg, paper convention), and its own lever arm of 11-23 cm from the GNSS/INS
+    reference point (the IMU in the middle of the camera pod; the GNSS/INS solution referred to it), each
+    declared with a 1 cm sigma and an a priori boresight of 0 +- 3 deg. One GNSS/INS record per exposure serves
+    all five images: the cameras fire together. The nadir camera is the first, the reference: its centre flies
+    the plan, its footprint spaces it, and project.toml's ``[mount]`` is its mount. The plan: 1000 m above ground
+    (12 cm nadir ground pixel), 200 km/h, 60% forward and 30% side overlap; 3 east-west strips of 14 exposures in
+    alternating directions and one north-south cross strip of 9 (51 exposures, 255 images), so that every oblique
+    looks along and across the block in both senses. Navigation-grade INS, post-processed (as an Applanix POS AV
+    610): 0.0025/0.0025/0.005 deg (roll/pitch/heading) white noise, a 0.002 deg start bias and a 0.0001
+    deg/sqrt(s) random walk through the turns, no per-strip offsets (the project declares only the walk; see
+    :func:`anshun`). PPK GNSS 5/5/10 cm white noise and no block offset (a flight without RTK has one of 10-16 m
+    in height: ``--set gnss.offset_m=[0,0,10]``). 16 GCPs and 10 check points in the block; 80 tie-point
+    observations per image on average (about 21,000 in all; a tie point seen by the nadir and an oblique camera
+    is one point; the obliques, with larger footprints, see more of them); 0.5 px image noise; a lens with
+    slight distortion, the same model in every head. Gentle terrain (60 m relief, hills 2 km across) near
+    Anshun, so that the ground hidden by the terrain (which the simulator does not model) would be rare even in
+    the obliques' far field (28-62 deg from nadir); wind 5 m/s, wander 0.5/0.4/0.4 deg. Production flight: 3
+    strips of 16 exposures 5 km east, 10 check points.
+    """
+    names, mounts, boresights, levers, focals = zip(*OBLIQUE_RIG_CAMERAS)
+    return Settings(
+        preset="oblique-rig",
+        site=SiteSettings(lat_deg=26.25, lon_deg=105.93, ground_h_m=1300.0, points_crs="EPSG:32648",
+                          output_crs="EPSG:32648"),
+        terrain=TerrainSettings(relief_m=60.0, wavelength_m=2000.0, spacing_m=50.0, margin_m=200.0),
+        plan=PlanSettings(strips=3, images_per_strip=14, height_agl_m=1000.0, speed_kmh=200.0,
+                          exposure_interval_s=None, forward_overlap_pct=60.0, side_overlap_pct=30.0,
+                          heading_deg=90.0, cross_strips=1, bank_deg=25.0, lead_in_m=1000.0),
+        dynamics=DynamicsSettings(pitch_deg=1.5, wind_m_s=5.0, wind_from_deg=250.0,
+                                  attitude_sigma_deg=(0.5, 0.4, 0.4), position_sigma_m=(2.0, 2.0, 1.5),
+                                  correlation_s=15.0),
+        camera=CameraSettings(width_px=8176, height_px=6132, focal_mm=50.0, pixel_mm=0.006, cx_offset_px=4.0,
+                              cy_offset_px=-3.0, k1=-0.005, k2=0.001),
+        mount=MountSettings(nominal="nadir", boresight_deg=boresights[0], lever_arm_m=levers[0],
+                            lever_arm_sigma_m=0.01),
+        rig=RigSettings(cameras=mounts, names=names, boresights_deg=boresights, lever_arms_m=levers,
+                        focal_mm=focals),
+        gnss=GnssSettings(crs="EPSG:4979", sigma_m=(0.05, 0.05, 0.10)),
+        ins=InsSettings(attitude="rph-ned", sigma_deg=(0.0025, 0.0025, 0.005), bias_sigma_deg=(0.002, 0.002, 0.002),
+                        bias_walk_deg_per_sqrt_s=(0.0001, 0.0001, 0.0001)),
+        points=PointSettings(gcps=16, check_points=10, sigma_m=(0.02, 0.02, 0.03), tie_per_image=80),
+        observations=ObservationSettings(sigma_px=0.5),
+        production=ProductionSettings(strips=3, images_per_strip=16, cross_strips=0, offset_m=(5000.0, 0.0),
+                                      check_points=10),
+    )
+
+
+PRESETS = {"anshun": anshun, "uav-rtk": uav_rtk, "survey": survey, "oblique-rig": oblique_rig}
 
 
 def preset(name: str) -> Settings:

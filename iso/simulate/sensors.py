@@ -5,12 +5,16 @@ whatever its sigmas (``standard_normal(shape) * sigma``): a sigma of 0 switches 
 any other realisation. Vectors are per exposure (N, 3) or per strip (S, 3); strips are given as ``strip_index``
 (N,) into 0..S-1.
 
-* GNSS (east, north, up at the antenna, m): ``white + offset[strip] + rate[strip] * (t - t_mid[strip])``, a
-  constant offset and a linear drift per strip (the classical strip-wise GNSS shift-and-drift model), with
-  ``t_mid`` the middle of the strip's exposure times.
-* INS attitude (rotation vector in body axes, rad): bias ``g = walk(t) + offset[strip]``, where the walk starts
-  at ``N(0, bias_sigma)`` and gains ``N(0, q^2 dt)`` between exposures (through the turns too), and the offset
-  is constant along a strip and redrawn after each turn; white noise ``n`` on top: ``R~_b^l = R_b^l Exp(g + n)``.
+* GNSS (east, north, up at the antenna, m): ``white + block + offset[strip] + rate[strip] * (t - t_mid[strip])``,
+  a constant offset for the whole flight (``gnss.offset_m``, not drawn), a constant offset and a linear drift per
+  strip (the classical strip-wise GNSS shift-and-drift model), with ``t_mid`` the middle of the strip's exposure
+  times.
+* INS attitude (deg; x roll, y pitch, z heading): bias ``g = walk(t) + offset[strip]``, where the walk starts at
+  ``N(0, bias_sigma)`` and gains ``N(0, q^2 dt)`` between exposures (through the turns too), and the offset is
+  constant along a strip and redrawn after each turn; white noise ``n`` on top. Applied
+  (:func:`reported_attitude`) in the form ``ins.error_form`` says: "body", a rotation vector in body axes,
+  ``R~_b^l = R_b^l Exp(g + n)``; "euler", added to the roll, pitch and heading of the body relative to NED at the
+  reported position, ``(r, p, h)~ = (r, p, h) + g + n``, as an INS outputs its angles.
 * Image: Gaussian noise on col and row; blunders move a given fraction of them by a random vector.
 * Survey: Gaussian errors (east, north, up) of the surveyed coordinates.
 * Wander: a stationary first-order Gauss-Markov process (exponential correlation), exact for uneven steps.
@@ -18,7 +22,7 @@ any other realisation. Vectors are per exposure (N, 3) or per strip (S, 3); stri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,13 +39,15 @@ def _strip_middle_s(time_s: np.ndarray, strip_index: np.ndarray, n_strips: int) 
 
 @dataclass(frozen=True)
 class GnssErrors:
-    """What the GNSS added to the true antenna position (m, east/north/up): ``total = white + strip part``."""
+    """What the GNSS added to the true antenna position (m, east/north/up):
+    ``total = white + block_offset + strip part``."""
 
     white_m: np.ndarray            # (N, 3)
     strip_offset_m: np.ndarray     # (S, 3)
     drift_m_per_s: np.ndarray      # (S, 3)
     strip_middle_s: np.ndarray     # (S,)
     total_m: np.ndarray            # (N, 3)
+    block_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,), the whole flight's
 
 
 def gnss_errors(time_s, strip_index, n_strips: int, gnss: GnssSettings, rng: np.random.Generator) -> GnssErrors:
@@ -51,24 +57,33 @@ def gnss_errors(time_s, strip_index, n_strips: int, gnss: GnssSettings, rng: np.
     offset = rng.standard_normal((n_strips, 3)) * np.asarray(gnss.strip_offset_sigma_m)
     rate = rng.standard_normal((n_strips, 3)) * np.asarray(gnss.drift_sigma_m_per_s)
     middle = _strip_middle_s(time_s, strip_index, n_strips)
+    block = np.asarray(gnss.offset_m, dtype=float)
     total = white + offset[strip_index] + rate[strip_index] * (time_s - middle[strip_index])[:, None]
-    return GnssErrors(white, offset, rate, middle, total)
+    if np.any(block != 0):  # (+ 0 would change nothing, but leaves the sums of existing flights bit for bit alone)
+        total = total + block
+    return GnssErrors(white, offset, rate, middle, total, block)
 
 
 @dataclass(frozen=True)
 class AttitudeErrors:
-    """What the INS added to the true body attitude, rotation vectors in body axes (deg):
-    ``R~_b^l = R_b^l Exp(radians(bias_deg + noise_deg))`` with ``bias = walk + strip_offset[strip]``."""
+    """What the INS added to the true body attitude (deg), ``bias = walk + strip_offset[strip]``, in ``form``:
+    "body", rotation vectors in body axes, ``R~_b^l = R_b^l Exp(radians(bias_deg + noise_deg))``; "euler", added
+    to (roll, pitch, heading) (:func:`reported_attitude`)."""
 
     walk_start_deg: np.ndarray     # (3,)
     walk_deg: np.ndarray           # (N, 3)
     strip_offset_deg: np.ndarray   # (S, 3)
     bias_deg: np.ndarray           # (N, 3)
     noise_deg: np.ndarray          # (N, 3)
+    form: str = "body"
 
     @property
     def total_rad(self) -> np.ndarray:
         return np.radians(self.bias_deg + self.noise_deg)
+
+    @property
+    def total_deg(self) -> np.ndarray:
+        return self.bias_deg + self.noise_deg
 
 
 def attitude_errors(time_s, strip_index, n_strips: int, ins: InsSettings, rng_bias: np.random.Generator,
@@ -81,7 +96,27 @@ def attitude_errors(time_s, strip_index, n_strips: int, ins: InsSettings, rng_bi
     walk = start + np.cumsum(steps * np.sqrt(dt)[:, None], axis=0)
     offset = rng_bias.standard_normal((n_strips, 3)) * np.asarray(ins.strip_offset_sigma_deg)
     noise = rng_noise.standard_normal((len(time_s), 3)) * np.asarray(ins.sigma_deg)
-    return AttitudeErrors(start, walk, offset, walk + offset[strip_index], noise)
+    return AttitudeErrors(start, walk, offset, walk + offset[strip_index], noise, ins.error_form)
+
+
+def reported_attitude(R_b2l: np.ndarray, R_n2l: np.ndarray | None, errors: AttitudeErrors) -> np.ndarray:
+    """The body attitude the INS reports, ``R~_b^l`` (N, 3, 3), from the true ``R_b2l`` (N, 3, 3) and its errors.
+
+    "body": ``R_b^l Exp(g + n)`` (``R_n2l`` unused). "euler": the roll, pitch and heading of
+    ``R_b^n = R_n^l^T R_b^l`` plus ``g + n`` (x roll, y pitch, z heading), back through ``R_n^l`` (N, 3, 3): NED
+    at the reported position, the frame the project's reader takes them in, so the written angles differ from
+    the true ones (in that frame) by exactly the drawn errors. To first order at level flight, both forms are the
+    same rotation.
+    """
+    from iso.rotations import exp_so3, rot_from_rph_deg, rph_deg_from_rot
+
+    if errors.form == "body":
+        return R_b2l @ exp_so3(errors.total_rad)
+    if errors.form != "euler":
+        raise ValueError(f"unknown INS error form {errors.form!r}")  # pragma: no cover (settings check it)
+    roll, pitch, heading = rph_deg_from_rot(np.swapaxes(R_n2l, -1, -2) @ R_b2l)
+    e = errors.total_deg
+    return R_n2l @ rot_from_rph_deg(roll + e[:, 0], pitch + e[:, 1], heading + e[:, 2])
 
 
 def gauss_markov(time_s, sigma, correlation_s: float, rng: np.random.Generator) -> np.ndarray:

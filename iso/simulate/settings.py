@@ -10,6 +10,7 @@ Errors are switched off by setting their sigma (or fraction) to 0; each uses its
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 
 from iso.errors import InputError
@@ -19,8 +20,11 @@ Vec2 = tuple[float, float]
 
 ATTITUDE_CONVENTIONS = ("rph-ned", "opk", "pok")
 DECLARED_BIAS_MODELS = ("auto", "none", "strip", "random-walk")
-MOUNTS = ("nadir", "nadir-top-aft", "nadir-x-forward")
+#: The named mounts (:data:`iso.simulate.plan.MOUNT_MATRICES`); other tilts are ``<forward|aft|left|right>-<deg>``.
+MOUNTS = ("nadir", "nadir-top-aft", "nadir-x-forward", "forward-45", "aft-45", "left-45", "right-45")
 MAX_BORESIGHT_DEG = 3.0
+INS_ERROR_FORMS = ("body", "euler")
+_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 class _Section:
@@ -61,6 +65,12 @@ def _within(lo, hi, hi_open=True):
 
 def _one_of(choices):
     return lambda v: None if v in choices else f"must be one of {', '.join(choices)}"
+
+
+def _mount_name(v):
+    from iso.simulate.plan import mount_problem
+
+    return mount_problem(v)
 
 
 def _crs(v):
@@ -219,8 +229,11 @@ class CameraSettings(_Section):
 @dataclass(frozen=True)
 class MountSettings(_Section):
     """The true boresight (paper convention, each angle within +-3 deg), the true lever arm (camera centre minus
-    GNSS/INS reference point, body FRD axes), the nominal mount; and what project.toml declares: the lever arm
-    as measured (true + ``lever_arm_error_m``) with ``lever_arm_sigma_m``, the a priori boresight with its σ."""
+    GNSS/INS reference point, body FRD axes), the nominal mount (a name of :data:`MOUNTS` or
+    ``<forward|aft|left|right>-<tilt deg>``); and what project.toml declares: the lever arm as measured (true +
+    ``lever_arm_error_m``) with ``lever_arm_sigma_m``, the a priori boresight with its σ. With a rig
+    (:class:`RigSettings`) the declared part holds for every camera, and the true values are the defaults of the
+    rig's per-camera ones."""
 
     _KEY = "mount"
     nominal: str = "nadir"
@@ -232,7 +245,7 @@ class MountSettings(_Section):
     boresight_sigma_deg: float = 3.0
 
     def __post_init__(self):
-        self._check("nominal", _one_of(MOUNTS))
+        self._check("nominal", _mount_name)
         self._check("boresight_deg", _within(-MAX_BORESIGHT_DEG, MAX_BORESIGHT_DEG, hi_open=False))
         self._check("lever_arm_m", _within(-50.0, 50.0, hi_open=False))
         self._check("lever_arm_error_m", _within(-1.0, 1.0, hi_open=False))
@@ -242,28 +255,79 @@ class MountSettings(_Section):
 
 
 @dataclass(frozen=True)
+class RigSettings(_Section):
+    """A multi-camera rig on one IMU: ``cameras`` the nominal mount of each camera (names as ``mount.nominal``;
+    empty: the single camera of ``mount.*``, as without a rig). Per camera, each list empty or one entry per
+    camera: ``names`` (default the mount names; letters, digits, ``_`` and ``-``), true ``boresights_deg`` (paper
+    convention, each angle within +-3 deg; default ``mount.boresight_deg``), true ``lever_arms_m`` (camera centre
+    minus GNSS/INS reference point, body axes; default ``mount.lever_arm_m``) and ``focal_mm`` (default
+    ``camera.focal_mm``); the other intrinsics are ``camera.*``'s. The first camera is the reference: it flies
+    the plan (its footprint spaces the strips; its centre follows the planned line)."""
+
+    _KEY = "rig"
+    cameras: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
+    boresights_deg: tuple[Vec3, ...] = ()
+    lever_arms_m: tuple[Vec3, ...] = ()
+    focal_mm: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        for c in self.cameras:
+            problem = _mount_name(c)
+            if problem:
+                self._fail("cameras", f"each camera's mount {problem}")
+        n = len(self.cameras)
+        for name in ("names", "boresights_deg", "lever_arms_m", "focal_mm"):
+            value = getattr(self, name)
+            if value and len(value) != n:
+                self._fail(name, f"must be empty or hold one entry per camera of rig.cameras ({n})")
+        if any(not isinstance(x, str) or not _NAME.match(x) for x in self.names):
+            self._fail("names", "must be names of letters, digits, _ and -")
+        names = self.camera_names
+        if len(set(names)) != len(names):
+            self._fail("names" if self.names else "cameras", "must be unique camera names (give rig.names when two "
+                       "cameras have the same mount)")
+        for name, lo, hi in (("boresights_deg", -MAX_BORESIGHT_DEG, MAX_BORESIGHT_DEG), ("lever_arms_m", -50.0, 50.0)):
+            for v in getattr(self, name):
+                if len(v) != 3 or not all(math.isfinite(x) and lo <= x <= hi for x in v):
+                    self._fail(name, f"must be one list of 3 numbers in [{lo:g}, {hi:g}] per camera")
+        if any(not (math.isfinite(f) and f > 0) for f in self.focal_mm):
+            self._fail("focal_mm", "must be > 0")
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(self.names) if self.names else tuple(self.cameras)
+
+
+@dataclass(frozen=True)
 class GnssSettings(_Section):
-    """GNSS position errors (east, north, up, m): white noise, a constant offset per strip, a linear drift per
-    strip (rate drawn per strip, time from the strip's middle). Positions are written in ``crs``."""
+    """GNSS position errors (east, north, up, m): white noise, a constant ``offset_m`` for the whole flight (a
+    datum or antenna-height error, as a flight without RTK has: 10-16 m in height), a constant offset per strip,
+    a linear drift per strip (rate drawn per strip, time from the strip's middle). Positions are written in
+    ``crs``."""
 
     _KEY = "gnss"
     crs: str = "EPSG:4979"
     sigma_m: Vec3 = (0.05, 0.05, 0.10)
     strip_offset_sigma_m: Vec3 = (0.0, 0.0, 0.0)
     drift_sigma_m_per_s: Vec3 = (0.0, 0.0, 0.0)
+    offset_m: Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         self._check("crs", _crs)
         for name in ("sigma_m", "strip_offset_sigma_m", "drift_sigma_m_per_s"):
             self._check(name, _at_least(0.0))
+        self._check("offset_m", _within(-1000.0, 1000.0, hi_open=False))
 
 
 @dataclass(frozen=True)
 class InsSettings(_Section):
-    """INS attitude errors, as a rotation vector in body axes (x roll, y pitch, z heading): white noise, and a
-    bias ``g`` = a random walk in time (start drawn with ``bias_sigma_deg``, strength
-    ``bias_walk_deg_per_sqrt_s``, running through the turns) + a constant offset per strip. ``attitude`` is
-    the convention of images.csv; ``bias_model`` the model project.toml declares ("auto": from what is on)."""
+    """INS attitude errors (x roll, y pitch, z heading): white noise, and a bias ``g`` = a random walk in time
+    (start drawn with ``bias_sigma_deg``, strength ``bias_walk_deg_per_sqrt_s``, running through the turns) + a
+    constant offset per strip. ``error_form`` says how they are applied: "body", a rotation vector in body axes
+    (``R~_b^l = R_b^l Exp(g + n)``, the form the adjustment's INS factor assumes); "euler", added to the roll,
+    pitch and heading angles themselves, as an INS reports them. ``attitude`` is the convention of images.csv;
+    ``bias_model`` the model project.toml declares ("auto": from what is on)."""
 
     _KEY = "ins"
     attitude: str = "rph-ned"
@@ -272,9 +336,11 @@ class InsSettings(_Section):
     bias_walk_deg_per_sqrt_s: Vec3 = (0.0, 0.0, 0.0)
     strip_offset_sigma_deg: Vec3 = (0.0, 0.0, 0.0)
     bias_model: str = "auto"
+    error_form: str = "body"
 
     def __post_init__(self):
         self._check("attitude", _one_of(ATTITUDE_CONVENTIONS))
+        self._check("error_form", _one_of(INS_ERROR_FORMS))
         self._check("sigma_deg", _within(0.0, 5.0, hi_open=False))
         self._check("bias_sigma_deg", _within(0.0, 5.0, hi_open=False))
         self._check("bias_walk_deg_per_sqrt_s", _within(0.0, 1.0, hi_open=False))
@@ -357,6 +423,7 @@ class Settings:
     dynamics: DynamicsSettings = DynamicsSettings()
     camera: CameraSettings = CameraSettings()
     mount: MountSettings = MountSettings()
+    rig: RigSettings = RigSettings()
     gnss: GnssSettings = GnssSettings()
     ins: InsSettings = InsSettings()
     points: PointSettings = PointSettings()
@@ -369,17 +436,27 @@ class Settings:
             raise InputError(f"must be below 80% of the airspeed ({0.8 * airspeed:.1f} "
                              f"m/s), got {self.dynamics.wind_m_s!r}", column="dynamics.wind_m_s")
 
-    def to_dict(self) -> dict:
-        """Nested plain dict (sections -> key -> value); optional values that are unset are left out."""
+    def to_dict(self, *, compact: bool = False) -> dict:
+        """Nested plain dict (sections -> key -> value); optional values that are unset are left out. With
+        ``compact``, so are the settings of :data:`LATER_DEFAULTS` while at those defaults (truth.toml)."""
         out: dict = {"preset": self.preset}
         for f in dataclasses.fields(self):
             if f.name == "preset":
                 continue
             section = getattr(self, f.name)
-            out[f.name] = {k.name: _plain(getattr(section, k.name)) for k in dataclasses.fields(section)
-                           if getattr(section, k.name) is not None}
+            if compact and LATER_DEFAULTS.get(f.name, _NONE) == section:
+                continue
+            values = {k.name: getattr(section, k.name) for k in dataclasses.fields(section)}
+            out[f.name] = {k: _plain(v) for k, v in values.items() if v is not None and not (
+                compact and LATER_DEFAULTS.get(f"{f.name}.{k}", _NONE) == v)}
         return out
 
 
+_NONE = object()
+#: Settings added after simulated flights were first published (data/), with their defaults: a flight that
+#: does not use them leaves them out of truth.toml, so that its truth stays as it was.
+LATER_DEFAULTS = {"rig": RigSettings(), "gnss.offset_m": (0.0, 0.0, 0.0), "ins.error_form": "body"}
+
+
 def _plain(v):
-    return list(v) if isinstance(v, tuple) else v
+    return [_plain(x) for x in v] if isinstance(v, tuple) else v

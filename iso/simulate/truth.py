@@ -5,11 +5,18 @@ reported value from it:
 
 * ``truth.toml``: the true boresight (paper convention), lever arm and mount, the local frame, the seed, the
   per-strip GNSS offsets and drifts and INS attitude offsets, the start of the attitude random walk, and all
-  the simulator's settings (``[settings]``, the same dotted keys as ``iso simulate --set``).
-* ``images.csv``: per exposure the true camera centre x, y, z in the output CRS and its Western ω, φ, κ (camera
+  the simulator's settings (``[settings]``, the same dotted keys as ``iso simulate --set``; settings added
+  later are left out while at their defaults, :data:`iso.simulate.settings.LATER_DEFAULTS`). Written only when
+  they are used: ``gnss_offset_m`` (the block-wide GNSS offset, east/north/up, m, when not 0),
+  ``attitude_error_form = "euler"`` (when the INS errors were added to the angles), and for a rig a
+  ``[cameras.<name>]`` table per camera (``mount``, ``mount_nominal``, ``boresight_deg``, ``lever_arm_m``); the
+  top-level ``boresight_deg``, ``lever_arm_m`` and ``mount_nominal`` are then the first camera's.
+* ``images.csv``: per image the true camera centre x, y, z in the output CRS and its Western ω, φ, κ (camera
   to the output CRS's own axes at the centre: grid E, N, Up for a projected CRS); the INS attitude bias g and
-  white noise n (rotation vectors in body axes, deg: the INS reported ``R_b^l Exp(g + n)``); the GNSS error
-  (east, north, up at the reference point, m) added to the true reference point ``C - R_b^l l``.
+  white noise n of its exposure (deg; with ``error_form`` "body", rotation vectors in body axes: the INS
+  reported ``R_b^l Exp(g + n)``; with "euler", added to roll (x), pitch (y) and heading (z)); the GNSS error
+  (east, north, up at the reference point, m, the block offset included) added to the true reference point
+  ``C - R_b^l l``.
 * ``points.csv``: every point, tie points included, true coordinates in ``[points].crs``.
 * ``observations.csv``: every measurement's true pixel (distorted, noise-free) and whether it is a blunder.
 * ``terrain.ply``: the terrain mesh (binary PLY, float64 vertices in ``[points].crs``); the simulated ground
@@ -26,10 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
+import re
+import tomllib
+
+from iso.errors import InputError
 from iso.project import write_project
 from iso.project.csvtable import write_csv
-from iso.rotations import opk_deg_from_rot
-from iso.simulate.flight import SimulatedFlight
+from iso.rotations import check_rotation, opk_deg_from_rot
+from iso.simulate.flight import CameraTruth, SimulatedFlight
 from iso.simulate.terrain import write_ply
 
 TRUTH_FORMAT = "iso-truth/1"
@@ -65,15 +76,15 @@ def toml_text(doc: dict, comments: dict[str, str] | None = None) -> str:
         plain = {k: v for k, v in table.items() if not isinstance(v, dict) and not _is_table_array(v)}
         for k, v in plain.items():
             note = f"  # {comments[k]}" if not path and k in comments else ""
-            lines.append(f"{k} = {_toml_value(v)}{note}")
+            lines.append(f"{_key(k)} = {_toml_value(v)}{note}")
         for k, v in table.items():
             if _is_table_array(v):
                 for row in v:
-                    lines.extend(["", f"[[{'.'.join(path + [k])}]]"])
+                    lines.extend(["", f"[[{'.'.join(map(_key, path + [k]))}]]"])
                     emit(row, path + [k])
         for k, v in table.items():
             if isinstance(v, dict):
-                lines.extend(["", f"[{'.'.join(path + [k])}]"])
+                lines.extend(["", f"[{'.'.join(map(_key, path + [k]))}]"])
                 emit(v, path + [k])
 
     emit(doc, [])
@@ -82,6 +93,11 @@ def toml_text(doc: dict, comments: dict[str, str] | None = None) -> str:
 
 def _is_table_array(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _key(k: str) -> str:
+    """A TOML key: bare if it can be, else quoted."""
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k, ensure_ascii=False)
 
 
 # ------------------------------------------------------------------------------------------------- truth/
@@ -107,18 +123,29 @@ def truth_document(flight: SimulatedFlight) -> dict:
             "gnss_offset_m": truth.gnss.strip_offset_m[k], "gnss_drift_m_per_s": truth.gnss.drift_m_per_s[k],
             "gnss_drift_reference_time_s": float(truth.gnss.strip_middle_s[k]),
             "attitude_offset_deg": truth.attitude.strip_offset_deg[k]})
-    return {
+    first = truth.cameras[0]
+    doc = {
         "format": TRUTH_FORMAT, "flight": flight.kind, "preset": s.preset, "seed": flight.seed,
-        "boresight_deg": list(s.mount.boresight_deg), "lever_arm_m": list(s.mount.lever_arm_m),
+        "boresight_deg": list(map(float, first.boresight_deg)), "lever_arm_m": list(map(float, first.lever_arm_m)),
         "mount_nominal": flight.mount_matrix, "origin": [frame.lat0_deg, frame.lon0_deg, frame.h0_m],
         "attitude_walk_start_deg": truth.attitude.walk_start_deg,
+    }
+    if np.any(truth.gnss.block_offset_m != 0):
+        doc["gnss_offset_m"] = truth.gnss.block_offset_m
+    if truth.attitude.form != "body":
+        doc["attitude_error_form"] = truth.attitude.form
+    doc.update({
         "terrain": {"file": "terrain.ply", "crs": s.site.points_crs, "nodes": [nx, ny],
                     "spacing_m": flight.terrain.spacing_m,
                     "x0_local_m": flight.terrain.x0, "y0_local_m": flight.terrain.y0,
                     "relief_m": float(np.ptp(flight.terrain.z_l + _drop(flight)))},
         "strips": strips,
-        "settings": s.to_dict(),
-    }
+    })
+    if flight.is_rig:
+        doc["cameras"] = {c.name: {"mount": c.mount, "mount_nominal": c.R_c2b, "boresight_deg": c.boresight_deg,
+                                   "lever_arm_m": c.lever_arm_m} for c in truth.cameras}
+    doc["settings"] = s.to_dict(compact=True)
+    return doc
 
 
 def _drop(flight: SimulatedFlight) -> np.ndarray:
@@ -133,6 +160,8 @@ _TOML_COMMENTS = {
     "mount_nominal": "M = R_c^b, photogrammetric camera axes to body FRD axes",
     "origin": "local ENU frame of the simulation: lat_deg, lon_deg, ellipsoidal h_m",
     "attitude_walk_start_deg": "INS attitude random walk at the first exposure, body axes",
+    "gnss_offset_m": "GNSS offset of the whole flight, east/north/up, added to every reported position",
+    "attitude_error_form": "INS errors added to the reported roll, pitch and heading themselves",
 }
 
 
@@ -156,10 +185,13 @@ def write_truth(folder: str | Path, flight: SimulatedFlight) -> Path:
     columns = [list(images.ids.tolist()), _fmt(images.time_s), list(images.strip.tolist())]
     columns += _cols(C) + _cols(opk) + _cols(truth.attitude.bias_deg) + _cols(truth.attitude.noise_deg)
     columns += _cols(truth.gnss.total_m)
+    ins_note = ("bias_*, noise_*: INS attitude bias g and white noise n, body axes; the INS reported R_b^l Exp(g + n)"
+                if truth.attitude.form == "body" else
+                "bias_*, noise_*: INS attitude bias g and white noise n, added to the reported roll (x), pitch (y) "
+                "and heading (z), NED at the reported position")
     write_csv(folder / "images.csv", header, columns, [
         f"true camera centre x, y, z in {out_crs}; omega, phi, kappa Western, camera to the {out_crs} axes at the "
-        "centre",
-        "bias_*, noise_*: INS attitude bias g and white noise n, body axes; the INS reported R_b^l Exp(g + n)",
+        "centre", ins_note,
         "gnss_*: GNSS error added to the true reference point C - R_b^l l, east/north/up at the point"])
 
     X = np.reshape(frame.crs_from_local(pts_crs, truth.point_xyz_l), (-1, 3)) if len(truth.point_xyz_l) else \
@@ -178,6 +210,53 @@ def write_truth(folder: str | Path, flight: SimulatedFlight) -> Path:
     write_ply(folder / "terrain.ply", vertices, flight.terrain.faces(),
               [f"iso simulate terrain; x y z in {pts_crs} (east, north, ellipsoidal height)"])
     return folder
+
+
+def read_truth_toml(truth_folder: str | Path) -> dict:
+    """``truth.toml`` of a ``truth/`` folder, parsed (InputError if missing or not TOML)."""
+    path = Path(truth_folder) / "truth.toml"
+    if not path.is_file():
+        raise InputError("missing file", file=path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"invalid TOML: {exc}", file=path) from None
+
+
+def read_camera_truth(truth_folder: str | Path, camera_names=None) -> tuple[CameraTruth, ...]:
+    """Each camera's true mount, boresight and lever arm, from ``truth.toml``: the ``[cameras.<name>]`` tables of
+    a rig (in the order of ``camera_names``, e.g. the project's cameras, if given), else one camera from the
+    top-level keys (named ``camera_names[0]``, default "main"). The inverse of what :func:`write_truth` writes."""
+    doc = read_truth_toml(truth_folder)
+    path = Path(truth_folder) / "truth.toml"
+
+    def vec(table: dict, key: str, where: str) -> np.ndarray:
+        if key not in table:
+            raise InputError("missing key", file=path, column=f"{where}{key}")
+        v = np.asarray(table[key], dtype=float)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise InputError("must be 3 finite numbers", file=path, column=f"{where}{key}")
+        return v
+
+    def camera(name: str, table: dict, where: str) -> CameraTruth:
+        R = check_rotation(np.asarray(table.get("mount_nominal", np.eye(3)), dtype=float), f"{where}mount_nominal")
+        return CameraTruth(name, str(table.get("mount", "")), R, vec(table, "boresight_deg", where),
+                           vec(table, "lever_arm_m", where))
+
+    tables = doc.get("cameras")
+    if not tables:
+        name = camera_names[0] if camera_names else "main"
+        return (camera(name, doc, ""),)
+    names = list(camera_names) if camera_names is not None else list(tables)
+    missing = [n for n in names if n not in tables]
+    if missing:
+        raise InputError(f"truth.toml has no [cameras.{missing[0]}]", file=path, column=f"cameras.{missing[0]}")
+    return tuple(camera(n, tables[n], f"cameras.{n}.") for n in names)
+
+
+def read_gnss_offset_m(truth_folder: str | Path) -> np.ndarray:
+    """The block-wide GNSS offset of ``truth.toml`` (east, north, up, m; 0 when it has none)."""
+    return np.asarray(read_truth_toml(truth_folder).get("gnss_offset_m", [0.0, 0.0, 0.0]), dtype=float)
 
 
 def write_flight(folder: str | Path, flight: SimulatedFlight, *, overwrite: bool = False) -> Path:

@@ -45,7 +45,8 @@ def footprint_bounds_xy(camera: Camera, R_c2l: np.ndarray, C_l: np.ndarray, z_mi
     d_c = camera.ray_l_from_pixel(np.eye(3), boundary_pixels(camera))  # viewing directions in camera axes
     d_l = np.einsum("nij,kj->nki", R_c2l, d_c)
     if np.any(d_l[..., 2] >= -1e-3):
-        raise NumericalError("an image border looks at or above the horizon; the simulator needs near-nadir images")
+        raise NumericalError("an image border looks at or above the horizon; the simulator needs every image border "
+                             "to look down (a smaller oblique tilt or a longer lens)")
     xy = []
     for z in (z_min, z_max):
         t = (z - C_l[:, None, 2]) / d_l[..., 2]

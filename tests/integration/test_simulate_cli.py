@@ -158,3 +158,40 @@ def test_bundled_data_is_what_its_command_makes(tmp_path, name):
             (va, fa, _), (vb, fb, _) = read_ply(tmp_path / rel), read_ply(bundled / rel)
             assert np.array_equal(fa, fb) and np.allclose(va, vb, rtol=0.0, atol=BUNDLED_ATOL)
     assert load_project(bundled).summary()["images"] > 60
+
+
+def test_oblique_rig_simulates_validates_and_repeats_byte_for_byte(tmp_path, capsys):
+    """The whole oblique-rig preset (five cameras, one GNSS/INS record per exposure), as issue 10 uses it."""
+    import time
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    t0 = time.perf_counter()
+    assert main(["simulate", "--preset", "oblique-rig", "--seed", "3", "--out", str(a)]) == 0
+    elapsed = time.perf_counter() - t0
+    assert "oblique-rig" in capsys.readouterr().out
+    assert main(["validate", str(a)]) == 0
+    assert "camera(s) nadir, forward, aft, left, right" in capsys.readouterr().out
+    block = load_project(a)
+    assert 200 <= len(block.images) <= 300 and block.images.n_exposures * 5 == len(block.images)
+    assert 50 <= len(block.observations) / len(block.images) <= 100
+    assert elapsed < 20.0  # a few seconds on this 2-core machine
+    data = tomllib.loads((a / "project.toml").read_text())
+    assert [c["name"] for c in data["cameras"]] == ["nadir", "forward", "aft", "left", "right"]
+    assert all("mount" in c for c in data["cameras"])
+    assert set(tomllib.loads((a / "truth" / "truth.toml").read_text())["cameras"]) == {c["name"] for c in
+                                                                                      data["cameras"]}
+    assert main(["simulate", "--preset", "oblique-rig", "--seed", "3", "--out", str(b)]) == 0
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert len(files) == 9 and all((a / f).read_bytes() == (b / f).read_bytes() for f in files)
+
+
+def test_rig_and_error_settings_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "p"
+    assert main(["simulate", "--preset", "anshun", *SMALL, "--set", "rig.cameras=[nadir, left-45]",
+                 "--set", "rig.boresights_deg=[[0.5, -0.5, 1], [1, 1, -1]]", "--set", "gnss.offset_m=[0, 0, 10]",
+                 "--set", "ins.error_form=euler", "--out", str(out)]) == 0
+    assert main(["validate", str(out)]) == 0
+    capsys.readouterr()
+    rc = main(["simulate", "--preset", "anshun", "--set", "rig.cameras=[nadir, up-45]", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "rig.cameras" in err and len(err.strip().splitlines()) == 1

@@ -285,12 +285,59 @@ def test_from_focal_mm_and_focal_mm():
     (dict(name=""), "name"), (dict(width_px=0), "width_px"), (dict(height_px=10.0), "height_px"),
     (dict(width_px=True), "width_px"), (dict(focal_px=-1.0), "focal_px"), (dict(focal_px=math.inf), "focal_px"),
     (dict(cx_px=5472.0), "cx_px"), (dict(cy_px=-0.6), "cy_px"), (dict(k2=math.nan), "k2"),
-    (dict(p1="0"), "p1"), (dict(pixel_mm=0.0), "pixel_mm")])
+    (dict(p1="0"), "p1"), (dict(pixel_mm=0.0), "pixel_mm"), (dict(pixel_mm=2.4), "pixel_mm"),
+    (dict(pixel_mm=2.4e-6), "pixel_mm"), (dict(focal_px=24.0), "focal_px"), (dict(focal_px=3.6e6), "focal_px")])
 def test_camera_validation(changes, column):
     args = dict(name="c", width_px=5472, height_px=3648, focal_px=3600.0, cx_px=2736.0, cy_px=1824.0)
     with pytest.raises(InputError) as err:
         Camera(**{**args, **changes})
     assert err.value.column == column
+
+
+# ------------------------------------------------------------------------------- values cameras do not have
+#: The Anshun camera of the paper: 7216 px across at 6.8 um, f = 83.112 mm.
+ANSHUN_TABLE = {"width_px": 7216, "height_px": 5412, "focal_mm": 83.112, "pixel_mm": 0.0068, "cx_px": 3607.5,
+                "cy_px": 2705.5}
+
+
+@pytest.mark.parametrize("changes, key, fragments", [
+    (dict(pixel_mm=6.8), "camera.pixel_mm",
+     ("pixel_mm = 6.8 is 6.8 mm", "camera pixels are 0.0005-0.05 mm", "did you mean pixel_mm = 0.0068 (6.8 um)")),
+    (dict(pixel_mm=6.8e-6), "camera.pixel_mm", ("did you mean pixel_mm = 0.0068 (6.8e-06 m)",)),
+    (dict(focal_mm=83112.0), "camera.focal_mm",
+     ("focal_mm = 83112 is 83112 mm", "0.3-2000 mm", "did you mean focal_mm = 83.112 (83112 um)")),
+    (dict(focal_mm=0.083112), "camera.focal_mm", ("did you mean focal_mm = 83.112 (0.083112 m)",)),
+    (dict(focal_mm=0.5), "camera.focal_mm", ("field of view of 178 deg", "1-170 deg", "in m or cm")),
+])
+def test_a_length_in_the_wrong_unit_is_named_with_the_likely_mistake(changes, key, fragments):
+    with pytest.raises(InputError) as info:
+        Camera.from_toml_table({**ANSHUN_TABLE, **changes}, file="project.toml")
+    err = info.value
+    assert (err.file, err.column) == ("project.toml", key), str(err)
+    for fragment in fragments:
+        assert fragment in err.message, str(err)
+
+
+def test_a_focal_length_in_pixels_with_an_impossible_field_of_view():
+    table = {k: v for k, v in ANSHUN_TABLE.items() if k != "focal_mm"}
+    with pytest.raises(InputError) as info:  # the focal length in mm, given as focal_px
+        Camera.from_toml_table({**table, "focal_px": 83.112})
+    assert info.value.column == "camera.focal_px" and "field of view of 177 deg" in info.value.message
+    assert "focal_mm = 83.112" in info.value.message
+    with pytest.raises(InputError) as info:  # 0.017 deg: in um
+        Camera.from_toml_table({**table, "focal_px": 12222352.9})
+    assert info.value.column == "camera.focal_px" and "1-170 deg" in info.value.message
+    for focal_px in (7216 / (2 * math.tan(math.radians(84.9))), 7216 / (2 * math.tan(math.radians(0.51)))):
+        Camera.from_toml_table({**table, "focal_px": focal_px})  # 169.8 and 1.02 deg: real (extreme) lenses
+
+
+def test_the_simulator_presets_cameras_are_real_cameras():
+    from iso.simulate import PRESETS, preset
+    from iso.simulate.flight import camera_from_settings
+
+    for name in PRESETS:
+        cam = camera_from_settings(preset(name))
+        assert 0.0005 <= cam.pixel_mm <= 0.05 and 0.3 <= cam.focal_mm <= 2000.0
 
 
 FORMAT_EXAMPLE = """

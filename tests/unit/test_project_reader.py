@@ -16,7 +16,7 @@ from iso.camera import Camera
 from iso.errors import InputError
 from iso.frames import camera_centre_local, geodetic_from_crs
 from iso.project import load_project
-from iso.rotations import R_C2B_NADIR, rot_from_rph_deg
+from iso.rotations import R_C2B_NADIR, geodesic_angle_deg, rot_from_rph_deg
 from tests.data.projects.broken_cases import CASES, FIXTURE, make_broken
 from tests.data.projects.make_fixture import NOISE_PX
 from tests.tolerances import COORD_ATOL_M, MATRIX_ATOL
@@ -269,3 +269,162 @@ def test_custom_proj_string_crs(tmp_path):
                                                                          f'output_crs = "{gk}"')
     (folder / "project.toml").write_text(text, encoding="utf-8")
     assert load_project(folder).config.report_crs == gk
+
+
+# ------------------------------------------------------------------------------------------------------ rigs
+RIG_SETTINGS = ["rig.cameras=[nadir, forward-30, right-30]", "strips=2", "images_per_strip=4", "cross_strips=0",
+                "tie_per_image=40", "gcps=4", "check_points=2"]
+
+
+def _write_rig(folder: Path, *extra) -> Path:
+    from iso.simulate import apply_overrides, preset, simulate, write_flight
+
+    return write_flight(folder, simulate(apply_overrides(preset("anshun"), RIG_SETTINGS + list(extra)), 3))
+
+
+@pytest.fixture(scope="module")
+def rig_folder(tmp_path_factory):
+    return _write_rig(tmp_path_factory.mktemp("rig") / "p")
+
+
+@pytest.fixture(scope="module")
+def rig_opk_folder(tmp_path_factory):
+    return _write_rig(tmp_path_factory.mktemp("rig_opk") / "p", "ins.attitude=opk")
+
+
+def _rows(folder: Path) -> tuple[list[str], list[list[str]]]:
+    """images.csv -> (lines, data rows split), rows[k] is on line k + 3 (one comment, the header)."""
+    lines = (folder / "images.csv").read_text(encoding="utf-8").split("\n")
+    return lines, [s.split(",") for s in lines[2:] if s]
+
+
+def _edit_images(src: Path, dst: Path, edit) -> Path:
+    """A copy of the project ``src`` whose images.csv is changed by ``edit(header, rows)`` (in place)."""
+    shutil.copytree(src, dst)
+    lines, rows = _rows(dst)
+    header = lines[1].split(",")
+    edit(header, rows)
+    text = "\n".join([lines[0], ",".join(header)] + [",".join(r) for r in rows]) + "\n"
+    (dst / "images.csv").write_text(text, encoding="utf-8")
+    return dst
+
+
+def _rig_error(src: Path, dst: Path, edit) -> InputError:
+    folder = _edit_images(src, dst, edit)
+    with pytest.raises(InputError) as info:
+        load_project(folder)
+    assert Path(info.value.file).name == "images.csv" and "\n" not in str(info.value)
+    return info.value
+
+
+def test_rig_exposures_share_one_record(rig_folder):
+    b = load_project(rig_folder)
+    assert [c.name for c in b.config.cameras] == ["nadir", "forward-30", "right-30"]
+    assert b.images.n_exposures * 3 == len(b.images)
+    np.testing.assert_array_equal(b.images.exposure, np.repeat(np.arange(b.images.n_exposures), 3))
+    ref = b.images.exposure_rows[b.images.exposure]
+    np.testing.assert_array_equal(b.images.position_l, b.images.position_l[ref])
+    np.testing.assert_array_equal(b.images.R_b2l, b.images.R_b2l[ref])
+    header = (rig_folder / "images.csv").read_text().split("\n")[1].split(",")
+    assert "exposure" in header and "camera" in header
+
+
+def test_without_the_exposure_column_cameras_at_one_time_are_one_exposure(rig_folder, tmp_path):
+    def drop(header, rows):
+        j = header.index("exposure")
+        del header[j]
+        for r in rows:
+            del r[j]
+
+    b = load_project(_edit_images(rig_folder, tmp_path / "p", drop))
+    np.testing.assert_array_equal(b.images.exposure, load_project(rig_folder).images.exposure)
+
+
+def _set(column: str, row: int, value):
+    def edit(header, rows):
+        j = header.index(column)
+        rows[row][j] = value(rows[row][j]) if callable(value) else value
+    return edit
+
+
+@pytest.mark.parametrize("column, value, fragment", [
+    ("time_s", lambda v: repr(float(v) + 0.5), "share time_s"),
+    ("strip", "9", "share strip"),
+    ("z", lambda v: repr(float(v) + 0.01), "m away"),
+    ("roll_deg", lambda v: repr(float(v) + 1e-4), "share one INS attitude"),
+    ("camera", lambda v: v, "appears twice"),
+])
+def test_rig_exposure_rules_name_line_and_column(rig_folder, tmp_path, column, value, fragment):
+    _, rows = _rows(rig_folder)
+    row = 4  # the second image of the second exposure
+    if column == "camera":
+        header = (rig_folder / "images.csv").read_text().split("\n")[1].split(",")
+        value = rows[3][header.index("camera")]  # the first image's camera, twice in the exposure
+    err = _rig_error(rig_folder, tmp_path / "p", _set(column, row, value))
+    assert (err.line, err.column) == (row + 3, column), str(err)
+    assert fragment in err.message, str(err)
+    if column != "camera":
+        assert "line 6" in err.message  # names the exposure's first image
+
+
+def test_a_file_without_exposures_may_not_have_one_camera_twice_at_one_time(rig_folder, tmp_path):
+    def edit(header, rows):
+        j = header.index("exposure")
+        del header[j]
+        for r in rows:
+            del r[j]
+        c = header.index("camera")
+        rows[4][c] = rows[3][c]  # the same camera twice at one time (and another one missing)
+    err = _rig_error(rig_folder, tmp_path / "p", edit)
+    assert (err.line, err.column) == (7, "camera") and "twice" in err.message and "time_s" in err.message, str(err)
+
+
+def test_rig_opk_rows_are_each_camera_s_attitude_through_its_own_mount(rig_folder, rig_opk_folder, tmp_path):
+    b, rph = load_project(rig_opk_folder), load_project(rig_folder)
+    ref = b.images.exposure_rows[b.images.exposure]
+    assert geodesic_angle_deg(b.images.R_b2l, b.images.R_b2l[ref]).max() < 1e-9
+    assert not np.allclose(b.images.angles_deg, b.images.angles_deg[ref])  # the cameras look different ways
+    # The same flight in rph-ned gives the same body attitudes.
+    assert geodesic_angle_deg(b.images.R_b2l, rph.images.R_b2l).max() < 1e-9
+    # A wrong mount in project.toml: the body attitudes of one exposure disagree, and the message says why.
+    folder = tmp_path / "p"
+    shutil.copytree(rig_opk_folder, folder)
+    text = (folder / "project.toml").read_text(encoding="utf-8")
+    second = text.index("[cameras.mount]", text.index("[cameras.mount]") + 1)
+    start = text.index("nominal = ", second)
+    end = text.index("\n", start)
+    text = text[:start] + "nominal = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]" + text[end:]
+    (folder / "project.toml").write_text(text, encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        load_project(folder)
+    err = info.value
+    assert err.line == 4 and err.column == "omega_deg" and "mounts" in err.message, str(err)
+
+
+def test_load_project_ends_with_the_plausibility_check(tmp_path):
+    """Files valid one by one that cannot be right together: the fixture's EPSG:32648 points declared in the
+    southern zone are an InputError of load_project itself (so every command refuses them), at points.csv."""
+    folder = tmp_path / "p"
+    shutil.copytree(FIXTURE, folder)
+    text = (folder / "project.toml").read_text(encoding="utf-8")
+    points = text.index("[points]")
+    (folder / "project.toml").write_text(text[:points] + text[points:].replace('"EPSG:32648"', '"EPSG:32748"', 1),
+                                         encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        load_project(folder)
+    assert info.value.file == str(folder / "points.csv") and info.value.line is None
+    assert "with EPSG:32648 instead of EPSG:32748" in info.value.message
+
+
+@pytest.mark.parametrize("old, new, key", [("pixel_mm = 0.004", "pixel_mm = 4.0", "camera.pixel_mm"),
+                                           ("focal_px = 1000.0", "focal_px = 1.0", "camera.focal_px")])
+def test_camera_values_no_camera_has_are_refused_at_their_line(tmp_path, old, new, key):
+    folder = tmp_path / "p"
+    shutil.copytree(FIXTURE, folder)
+    lines = (folder / "project.toml").read_text(encoding="utf-8").split("\n")
+    number = lines.index(old) + 1
+    lines[number - 1] = new
+    (folder / "project.toml").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        load_project(folder)
+    assert (info.value.file, info.value.line, info.value.column) == (str(folder / "project.toml"), number, key)

@@ -169,3 +169,95 @@ def test_syntax_and_encoding_errors(tmp_path):
     with pytest.raises(InputError, match="UTF-8") as info:
         read_project_toml(tmp_path / "latin" / "project.toml")
     assert info.value.line == MINIMAL.count("\n") + 1
+
+
+RIG = MINIMAL.replace("[camera]", '[[cameras]]\nname = "nadir"') + """
+[mount]
+lever_arm_m = [0.1, 0.0, 0.05]
+boresight_sigma_deg = 2.0
+
+[[cameras]]
+name = "forward"
+width_px = 100
+height_px = 80
+focal_px = 120.0
+cx_px = 49.5
+cy_px = 39.5
+
+[cameras.mount]
+nominal = [[0, 0.7071067811865476, -0.7071067811865476], [1, 0, 0], [0, -0.7071067811865476, -0.7071067811865476]]
+lever_arm_m = [0.2, 0.0, 0.05]
+lever_arm_sigma_m = 0.02
+
+[[cameras]]
+name = "aft"
+width_px = 100
+height_px = 80
+focal_px = 120.0
+cx_px = 49.5
+cy_px = 39.5
+"""
+
+
+def test_per_camera_mounts_take_missing_keys_from_the_top_level_mount(tmp_path):
+    config, several = _read(tmp_path, RIG)
+    assert several and [c.name for c in config.cameras] == ["nadir", "forward", "aft"]
+    top = config.mount
+    assert np.array_equal(top.R_c2b, R_C2B_NADIR) and top.boresight_sigma_deg == 2.0
+    assert config.mount_of(0) is top and config.mount_of(2) is top  # no table of their own
+    fwd = config.mount_of(1)
+    assert np.allclose(fwd.R_c2b @ [0, 0, -1], [np.sqrt(0.5), 0, np.sqrt(0.5)])  # looks forward and down
+    assert np.array_equal(fwd.lever_arm_m, [0.2, 0.0, 0.05]) and fwd.lever_arm_sigma_m == 0.02
+    assert fwd.boresight_sigma_deg == 2.0 and np.array_equal(fwd.boresight_deg, np.zeros(3))  # from [mount]
+    assert config.has_camera_mounts
+    # Without a top-level [mount], the missing keys take the defaults.
+    no_top = RIG.replace("[mount]\nlever_arm_m = [0.1, 0.0, 0.05]\nboresight_sigma_deg = 2.0\n", "")
+    config, _ = _read(tmp_path, no_top)
+    assert config.mount_of(1).boresight_sigma_deg == 3.0 and config.mount_of(1).lever_arm_sigma_m == 0.02
+
+
+def test_the_only_camera_s_mount_table_is_the_project_mount(tmp_path):
+    text = MINIMAL.replace("[camera]", '[[cameras]]\nname = "only"') + "\n[cameras.mount]\nlever_arm_m = [1, 2, 3]\n"
+    config, _ = _read(tmp_path, text)
+    assert np.array_equal(config.mount.lever_arm_m, [1.0, 2.0, 3.0]) and config.mounts == (config.mount,)
+    err = _error(tmp_path, MINIMAL + "\n[camera.mount]\nlever_arm_m = [1, 2, 3]\n")
+    assert err.column == "camera.mount" and "[mount]" in err.message
+
+
+def test_key_lines_index_a_table_below_an_array_of_tables():
+    lines = key_lines(RIG)
+    rows = RIG.split("\n")
+    assert lines["cameras[1].mount"] == rows.index("[cameras.mount]") + 1
+    assert lines["cameras[1].mount.nominal"] == rows.index("[cameras.mount]") + 2
+    assert lines["cameras[2].name"] == rows.index('name = "aft"') + 1
+    assert lines["mount.lever_arm_m"] == rows.index("lever_arm_m = [0.1, 0.0, 0.05]") + 1
+    assert "cameras.mount" not in lines and "cameras.mount.nominal" not in lines
+
+
+@pytest.mark.parametrize("old, new, column, fragment, line_of", [
+    ("lever_arm_sigma_m = 0.02", "lever_arm_sigma_m = 0.02\nboresight = [0, 0, 0]", "cameras[1].mount.boresight",
+     "unknown key", "boresight = [0, 0, 0]"),
+    ("[[0, 0.7071067811865476, -0.7071067811865476]", "[[0, 0.7071067811865476, 0.7071067811865476]",
+     "cameras[1].mount.nominal", "orthonormal", "nominal ="),
+    ("nominal = [[0, 0.7071067811865476, -0.7071067811865476], [1, 0, 0], ", "nominal = [[0, 1, 0], ",
+     "cameras[1].mount.nominal", "3x3", "nominal ="),
+    ("lever_arm_sigma_m = 0.02", "lever_arm_sigma_m = -0.02", "cameras[1].mount.lever_arm_sigma_m", ">= 0",
+     "lever_arm_sigma_m = -0.02"),
+    ("lever_arm_m = [0.2, 0.0, 0.05]", "lever_arm_m = [0.2, 0.0]", "cameras[1].mount.lever_arm_m", "3 numbers",
+     "lever_arm_m = [0.2, 0.0]"),
+])
+def test_per_camera_mount_errors_name_key_path_and_line(tmp_path, old, new, column, fragment, line_of):
+    assert old in RIG
+    text = RIG.replace(old, new, 1)
+    err = _error(tmp_path, text)
+    assert err.column == column and fragment in err.message, str(err)
+    start = text.split("\n").index("[cameras.mount]")
+    expected = next(i for i, s in enumerate(text.split("\n"), 1) if i > start and s.startswith(line_of))
+    assert err.line == expected, str(err)
+
+
+def test_a_per_camera_mount_must_be_a_table(tmp_path):
+    text = RIG.replace('name = "aft"', 'name = "aft"\nmount = "nadir"')
+    err = _error(tmp_path, text)
+    assert err.column == "cameras[2].mount" and "must be a table" in err.message
+    assert err.line == text.split("\n").index('mount = "nadir"') + 1

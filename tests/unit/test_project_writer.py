@@ -15,7 +15,7 @@ from iso.errors import InputError
 from iso.frames import LocalFrame, body_rotation_local
 from iso.project import load_project, write_project
 from iso.project.writer import project_toml_text
-from iso.rotations import R_C2B_NADIR, geodesic_angle_deg, wrap_deg
+from iso.rotations import R_C2B_NADIR, boresight_from_paper_deg, geodesic_angle_deg, wrap_deg
 from tests.data.projects.broken_cases import FIXTURE
 
 #: Round-trip tolerances of the issue: positions (m) and rotations/angles (deg).
@@ -59,9 +59,25 @@ def synthetic_block(rng: np.random.Generator, attitude: str, position_crs: str, 
                     xyz_crs=np.zeros((n_pts, 3)), sigma_m=rng.uniform(0.01, 0.05, (n_pts, 3)))
     n_obs = 40
     pairs = rng.choice(n_images * 30, n_obs, replace=False)
-    obs = Observations(image_index=pairs // 30, point_id=np.array([f"T{k % 30}" if k % 30 >= n_pts else f"P{k % 30}"
-                                                                   for k in pairs], dtype=object),
-                       uv_px=rng.uniform(0, 2999, (n_obs, 2)), sigma_px=np.where(np.arange(n_obs) % 3, 0.7, 1.3))
+    image_index, point_id = pairs // 30, np.array([f"T{k % 30}" if k % 30 >= n_pts else f"P{k % 30}" for k in pairs],
+                                                  dtype=object)
+    uv = rng.uniform(0, 2999, (n_obs, 2))
+    # A surveyed point lies where its (first) measurement's ray meets the ground, as in a real block: the reader
+    # refuses surveyed points outside the footprints of the images that measure them (iso.project.plausibility).
+    # Its further measurements (random images far away) are left out.
+    first = np.array([p.startswith("P") and p not in point_id[:k] for k, p in enumerate(point_id.tolist())])
+    keep = first | np.array([p.startswith("T") for p in point_id.tolist()])
+    B = boresight_from_paper_deg(*mount.boresight_deg)
+    for k in np.flatnonzero(first):
+        i, j = int(image_index[k]), int(point_id[k][1:])
+        cam = cams[int(images.camera[i])]
+        d = cam.ray_l_from_pixel(R_b2l[i] @ mount.R_c2b @ B, uv[k])
+        C = position_l[i] + R_b2l[i] @ mount.lever_arm_m
+        ground = float(np.mean(position_l[:, 2])) - 1300.0 + pts_l[j, 2]  # 1.3 km below the images, as flown
+        pts_l[j] = C + (ground - C[2]) / d[2] * d
+    points = Points(ids=points.ids, role=points.role, xyz_l=pts_l, xyz_crs=points.xyz_crs, sigma_m=points.sigma_m)
+    obs = Observations(image_index=image_index[keep], point_id=point_id[keep], uv_px=uv[keep],
+                       sigma_px=np.where(np.arange(n_obs) % 3, 0.7, 1.3)[keep])
     return Block(config=config, frame=frame, images=images, points=points, observations=obs)
 
 
@@ -74,6 +90,8 @@ def assert_same_block(a: Block, b: Block):
         assert np.array_equal(getattr(b.config.gnss_ins, name), getattr(a.config.gnss_ins, name))
     for name in ("R_c2b", "lever_arm_m", "boresight_deg"):
         assert np.array_equal(getattr(b.config.mount, name), getattr(a.config.mount, name))
+    assert b.config.mounts == a.config.mounts  # by value, one per camera
+    assert np.array_equal(b.images.exposure, a.images.exposure)
     assert (b.config.mount.lever_arm_sigma_m, b.config.mount.boresight_sigma_deg) == \
         (a.config.mount.lever_arm_sigma_m, a.config.mount.boresight_sigma_deg)
     assert (b.config.name, b.config.output_crs, b.config.points_crs, b.config.sigma_px) == \
@@ -185,3 +203,56 @@ def test_written_toml_is_valid_and_complete():
     assert set(data) == {"format", "name", "frame", "camera", "mount", "gnss_ins", "points", "observations"}
     assert data["mount"]["nominal"] == R_C2B_NADIR.tolist()
     assert data["camera"]["k1"] == -0.02
+
+
+# ------------------------------------------------------------------------------------------------------ rigs
+def _rig_block(attitude: str):
+    """A simulated three-camera rig (nadir, forward and right obliques), one GNSS/INS record per exposure."""
+    from iso.simulate import apply_overrides, preset, simulate
+
+    settings = apply_overrides(preset("anshun"), [
+        "rig.cameras=[nadir, forward-30, right-45]", "rig.lever_arms_m=[[0.1, 0, 0.2], [0.3, 0, 0.2], [0.1, 0.2, 0.2]]",
+        "rig.focal_mm=[83.112, 100, 120]", f"ins.attitude={attitude}", "strips=2", "images_per_strip=4",
+        "cross_strips=0", "tie_per_image=30", "gcps=4", "check_points=2"])
+    return simulate(settings, 5).block
+
+
+@pytest.mark.parametrize("attitude", CONVENTIONS)
+def test_round_trip_of_a_rig(tmp_path, attitude):
+    block = _rig_block(attitude)
+    assert block.config.has_camera_mounts and block.images.n_exposures * 3 == len(block.images)
+    folder = write_project(tmp_path / "p", block)
+    data = tomllib.loads((folder / "project.toml").read_text())
+    assert [c["name"] for c in data["cameras"]] == ["nadir", "forward-30", "right-45"]
+    assert all("mount" in c for c in data["cameras"])
+    assert data["cameras"][2]["mount"]["lever_arm_m"] == [0.1, 0.2, 0.2]
+    header = (folder / "images.csv").read_text().split("\n")[1].split(",")
+    assert "exposure" in header and "camera" in header
+    again = load_project(folder)
+    assert_same_block(block, again)
+    assert [again.config.mount_of(k).R_c2b.tolist() for k in range(3)] == \
+        [block.config.mount_of(k).R_c2b.tolist() for k in range(3)]
+    twice = load_project(write_project(tmp_path / "q", again))
+    assert np.abs(wrap_deg(twice.images.angles_deg - again.images.angles_deg)).max() < ROUNDTRIP_ANGLE_DEG
+    np.testing.assert_array_equal(twice.images.exposure, block.images.exposure)
+
+
+def test_several_cameras_on_one_mount_write_no_camera_mounts(tmp_path):
+    block = _rig_block("rph-ned")
+    config = dataclasses.replace(block.config, mounts=(block.config.mount,) * 3)
+    data = tomllib.loads(project_toml_text(dataclasses.replace(block, config=config)))
+    assert not any("mount" in c for c in data["cameras"]) and "mount" in data
+
+
+def test_images_of_one_time_but_separate_exposures_keep_them(tmp_path):
+    """Rows of different cameras sharing time_s, each its own exposure: the exposure column must say so, or the
+    reader would join them (and here refuse them: their cameras look different ways but share a record)."""
+    block = _rig_block("rph-ned")
+    own = dataclasses.replace(block.images, exposure=np.arange(len(block.images)))
+    block = dataclasses.replace(block, images=own)
+    folder = write_project(tmp_path / "p", block)
+    assert "exposure" in (folder / "images.csv").read_text().split("\n")[1].split(",")
+    np.testing.assert_array_equal(load_project(folder).images.exposure, np.arange(len(block.images)))
+    # Without the rig's need for it, a one-camera block writes no exposure column.
+    single = load_project(FIXTURE)
+    assert "exposure" not in (write_project(tmp_path / "f", single) / "images.csv").read_text()

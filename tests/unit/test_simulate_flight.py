@@ -300,3 +300,135 @@ def test_kappa_follows_the_heading_through_the_mount(mount, kappa_plus_heading):
                            "dynamics.pitch_deg=0", "dynamics.wind_m_s=0", "plan.heading_deg=30"), 0)
     _, _, kappa = opk_deg_from_rot(f.truth.R_c2l)
     np.testing.assert_allclose(wrap_deg(kappa + f.plan.heading_l_deg - kappa_plus_heading), 0.0, atol=KAPPA_ATOL_DEG)
+
+
+# ------------------------------------------------------------------------------------------------------ rigs
+RIG_SMALL = ["strips=2", "images_per_strip=6", "cross_strips=1", "tie_per_image=60", "gcps=6", "check_points=4"]
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return simulate(apply_overrides(preset("oblique-rig"), RIG_SMALL + ["observations.sigma_px=0"]), 7)
+
+
+def test_rig_has_one_gnss_ins_record_per_exposure_on_its_camera_rows(rig):
+    images, truth, s = rig.block.images, rig.truth, rig.settings
+    n_cam, n_exp = len(s.rig.cameras), len(rig.plan)
+    assert len(images) == n_cam * n_exp and images.n_exposures == n_exp
+    assert [c.name for c in rig.block.config.cameras] == list(s.rig.names)
+    np.testing.assert_array_equal(images.exposure, np.repeat(np.arange(n_exp), n_cam))
+    np.testing.assert_array_equal(images.camera, np.tile(np.arange(n_cam), n_exp))
+    assert images.ids[:n_cam + 1].tolist() == [f"0001_{n}" for n in s.rig.names] + [f"0002_{s.rig.names[0]}"]
+    ref = images.exposure_rows[images.exposure]
+    for name in ("time_s", "strip", "position_l", "R_b2l", "lat_lon_h", "angles_deg", "sigma_position_m"):
+        np.testing.assert_array_equal(getattr(images, name), getattr(images, name)[ref], err_msg=name)
+    np.testing.assert_array_equal(images.time_s[images.exposure_rows], rig.plan.time_s)
+    # The errors are drawn once per exposure, repeated on its rows.
+    np.testing.assert_array_equal(truth.gnss.total_m, truth.gnss.total_m[ref])
+    np.testing.assert_array_equal(truth.attitude.noise_deg, truth.attitude.noise_deg[ref])
+    np.testing.assert_array_equal(truth.exposure, images.exposure)
+    np.testing.assert_array_equal(truth.camera, images.camera)
+
+
+def test_rig_camera_poses_are_body_mount_boresight_and_lever_arm(rig):
+    truth, s, cam = rig.truth, rig.settings, rig.truth.camera
+    assert [c.name for c in truth.cameras] == list(s.rig.names)
+    for k, c in enumerate(truth.cameras):
+        rows = cam == k
+        np.testing.assert_array_equal(c.R_c2b, MOUNT_MATRICES[s.rig.cameras[k]])
+        np.testing.assert_array_equal(c.boresight_deg, s.rig.boresights_deg[k])
+        MB = c.R_c2b @ boresight_from_paper_deg(*c.boresight_deg)
+        assert np.max(geodesic_angle_deg(truth.R_b2l[rows] @ MB, truth.R_c2l[rows])) < ROTATION_ATOL_DEG
+        centre = truth.reference_l[rows] + np.einsum("nij,j->ni", truth.R_b2l[rows], c.lever_arm_m)
+        np.testing.assert_allclose(truth.C_l[rows], centre, atol=POSITION_ATOL_M)
+        # Declared: the nominal mount and the lever arm as measured, one [cameras.mount] per camera.
+        m = rig.block.config.mount_of(k)
+        np.testing.assert_array_equal(m.R_c2b, c.R_c2b)
+        np.testing.assert_array_equal(m.lever_arm_m, np.add(c.lever_arm_m, s.mount.lever_arm_error_m))
+    assert rig.block.config.mount is rig.block.config.mount_of(0)
+    # One reference point per exposure, and it is the one the GNSS reports (plus its error).
+    ref = rig.block.images.exposure_rows[truth.exposure]
+    np.testing.assert_array_equal(truth.reference_l, truth.reference_l[ref])
+    # The obliques look where their mounts say: the forward camera's axis leans towards the nose.
+    forward = truth.cameras[[c.mount for c in truth.cameras].index("forward-45")]
+    axis_l = truth.R_c2l[cam == 1] @ np.array([0.0, 0.0, -1.0])
+    nose_l = truth.R_b2l[cam == 1][:, :, 0]
+    tilt = np.degrees(np.arccos(-axis_l[:, 2]))
+    assert forward.name == s.rig.names[1] and np.all(np.abs(tilt - 45.0) < 4.0)
+    assert np.all(np.einsum("ni,ni->n", axis_l, nose_l) > 0.6)
+
+
+def test_rig_measurements_are_the_true_projections_in_every_camera(rig):
+    obs, truth, config = rig.block.observations, rig.truth, rig.block.config
+    img, pts = obs.image_index, _point_index(rig)
+    np.testing.assert_array_equal(obs.uv_px, truth.uv_px)
+    cam = rig.block.images.camera[img]
+    for k, camera in enumerate(config.cameras):
+        sel = cam == k
+        assert sel.sum() > 100, camera.name
+        oracle = gtsam_project(camera, truth.R_c2l[img[sel]], truth.C_l[img[sel]], truth.point_xyz_l[pts[sel]])
+        assert np.abs(oracle - obs.uv_px[sel]).max() < REPROJECTION_ATOL_PX, camera.name
+    # A tie point seen by the nadir camera and by an oblique one is one point.
+    ties = truth.point_roles[pts] == "tie"
+    nadir = set(pts[ties & (cam == 0)].tolist())
+    assert any(len(nadir & set(pts[ties & (cam == k)].tolist())) > 10 for k in range(1, len(config.cameras)))
+    # Every GCP is seen twice or more, and the obliques see GCPs too.
+    gcp = truth.point_roles[pts] == "gcp"
+    assert np.bincount(pts[gcp]).max() >= 2 and np.any(gcp & (cam > 0))
+
+
+def test_a_one_camera_rig_is_the_single_camera_flight():
+    """The rig code and the single-camera code are one definition of the poses (centre from the reference point
+    and the lever arm in body axes, camera = body x mount x boresight)."""
+    base = _settings()
+    one = apply_overrides(base, [f"rig.cameras=[{base.mount.nominal}]", "rig.names=[main]"])
+    a, b = simulate(base, 4), simulate(one, 4)
+    np.testing.assert_array_equal(a.truth.R_c2l, b.truth.R_c2l)
+    np.testing.assert_array_equal(a.truth.C_l, b.truth.C_l)
+    np.testing.assert_array_equal(a.block.observations.uv_px, b.block.observations.uv_px)
+    np.testing.assert_array_equal(a.block.images.position_l, b.block.images.position_l)
+    assert b.block.images.ids[0] == "0001_main" and a.block.images.ids[0] == "0001"
+
+
+def test_block_gnss_offset_is_in_every_reported_position():
+    offset = (1.5, -0.5, 10.0)
+    f = simulate(_settings(f"gnss.offset_m={list(offset)}"), 6)
+    truth, block = f.truth, f.block
+    lat, lon, _ = block.frame.geodetic_from_local(truth.reference_l)
+    err_enu = np.einsum("nji,nj->ni", block.frame.R_enu2l(lat, lon), block.images.position_l - truth.reference_l)
+    sigma = np.asarray(f.settings.gnss.sigma_m)
+    stderr = sigma / np.sqrt(len(err_enu))
+    assert np.all(np.abs(err_enu.mean(axis=0) - offset) < 5 * stderr)
+    np.testing.assert_allclose(err_enu - truth.gnss.white_m, np.broadcast_to(offset, err_enu.shape), atol=1e-6)
+    np.testing.assert_array_equal(truth.gnss.block_offset_m, offset)
+    # Nothing else changes: the same white noise and everything the sensors did not touch.
+    base = simulate(_settings(), 6)
+    np.testing.assert_array_equal(truth.gnss.white_m, base.truth.gnss.white_m)
+    np.testing.assert_array_equal(block.observations.uv_px, base.block.observations.uv_px)
+    np.testing.assert_array_equal(block.images.R_b2l, base.block.images.R_b2l)
+
+
+@pytest.mark.parametrize("convention", ["rph-ned", "opk", "pok"])
+def test_euler_form_errors_are_the_difference_of_the_reported_angles(tmp_path, convention):
+    """With ins.error_form=euler, the roll/pitch/heading the project means (read back from images.csv in any
+    convention, at the reported position) minus the true ones are exactly the drawn errors."""
+    from iso.project import load_project
+    from iso.rotations import rph_deg_from_rot
+    from iso.simulate import write_flight
+
+    f = simulate(_settings("ins.error_form=euler", f"ins.attitude={convention}", "ins.strip_offset_sigma_deg=0.01"), 2)
+    block = load_project(write_flight(tmp_path / "p", f))
+    lat, lon, _ = block.images.lat_lon_h.T
+    R_n2l = np.reshape(block.frame.R_n2l(lat, lon), (-1, 3, 3))
+    reported = np.column_stack(rph_deg_from_rot(np.swapaxes(R_n2l, 1, 2) @ block.images.R_b2l))
+    true = np.column_stack(rph_deg_from_rot(np.swapaxes(R_n2l, 1, 2) @ f.truth.R_b2l))
+    drawn = f.truth.attitude.bias_deg + f.truth.attitude.noise_deg
+    assert f.truth.attitude.form == "euler"
+    assert np.abs(wrap_deg(reported - true - drawn)).max() < 1e-8
+    if convention == "rph-ned":
+        assert np.abs(wrap_deg(block.images.angles_deg - true - drawn)).max() < 1e-8
+    # The same draws as the body form: only how they are applied differs.
+    body = simulate(_settings("ins.strip_offset_sigma_deg=0.01", f"ins.attitude={convention}"), 2)
+    np.testing.assert_array_equal(body.truth.attitude.noise_deg, f.truth.attitude.noise_deg)
+    np.testing.assert_array_equal(body.block.images.position_l, f.block.images.position_l)
+    assert 0 < np.max(geodesic_angle_deg(body.block.images.R_b2l, f.block.images.R_b2l)) < 0.01

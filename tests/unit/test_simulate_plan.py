@@ -135,3 +135,48 @@ def test_a_wind_from_the_left_makes_the_aircraft_crab_left():
     _, crab = ground_speed_and_crab(40.0, 0.0, wind_vector_en(5.0, 270.0))  # northbound, wind from the west
     assert crab < 0
     np.testing.assert_allclose(wind_vector_en(5.0, 270.0), [5.0, 0.0], atol=1e-12)  # blowing towards the east
+
+
+# ------------------------------------------------------------------------------------------- oblique mounts
+#: Optical axis (camera -z) in body FRD axes of each named oblique: 45 deg from nadir towards nose, tail, wings.
+_S = math.sqrt(0.5)
+OPTICAL_AXES = {"forward-45": (_S, 0.0, _S), "aft-45": (-_S, 0.0, _S), "left-45": (0.0, -_S, _S),
+                "right-45": (0.0, _S, _S), "nadir": (0.0, 0.0, 1.0)}
+
+
+@pytest.mark.parametrize("name, axis", sorted(OPTICAL_AXES.items()))
+def test_oblique_mounts_look_where_their_names_say(name, axis):
+    from iso.rotations import check_rotation
+    from iso.simulate.plan import MOUNT_MATRICES, mount_matrix
+
+    M = check_rotation(MOUNT_MATRICES[name])
+    np.testing.assert_allclose(M @ [0.0, 0.0, -1.0], axis, atol=1e-15)
+    np.testing.assert_array_equal(mount_matrix(name), M)
+    # The obliques are the nadir camera turned about a body axis: the image x axis stays horizontal for the
+    # forward/aft ones (turned about the right wing), the image top (y) stays at the nose for left/right.
+    if name.startswith(("forward", "aft")):
+        np.testing.assert_allclose(M[:, 0], [0.0, 1.0, 0.0], atol=1e-15)
+    if name.startswith(("left", "right")):
+        np.testing.assert_allclose(M[:, 1], [1.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_other_tilts_by_name_and_bad_names():
+    from iso.errors import InputError
+    from iso.simulate.plan import mount_matrix, mount_problem
+
+    t = math.radians(30.0)
+    np.testing.assert_allclose(mount_matrix("forward-30") @ [0, 0, -1], (math.sin(t), 0, math.cos(t)), atol=1e-15)
+    np.testing.assert_allclose(mount_matrix("left-12.5") @ [0, 0, -1],
+                               (0, -math.sin(math.radians(12.5)), math.cos(math.radians(12.5))), atol=1e-15)
+    np.testing.assert_allclose(mount_matrix("right-0"), mount_matrix("nadir"), atol=0)
+    for bad in ("forward-61", "up-45", "forward", "forward-x", "nadir-45"):
+        assert mount_problem(bad) is not None
+        with pytest.raises(InputError):
+            mount_matrix(bad)
+
+
+def test_a_rig_plan_comes_from_its_first_camera():
+    s, plan = _plan("rig.cameras=[nadir, forward-45, right-45]", "rig.focal_mm=[83.112, 120, 120]",
+                    "cross_strips=0", "plan.forward_overlap_pct=60")
+    _, single = _plan("cross_strips=0", "plan.forward_overlap_pct=60")
+    np.testing.assert_array_equal(plan.position_l, single.position_l)  # the obliques do not change the plan

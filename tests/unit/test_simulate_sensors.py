@@ -126,3 +126,76 @@ def test_blunders_move_the_given_fraction_and_stay_in_the_image():
     assert mask.all() and np.all(moved >= -0.5) and np.all(moved[:, 0] <= 999.5) and np.all(moved[:, 1] <= 699.5)
     same, none = blunders(uv, 0.0, 5.0, 50.0, 1000, 700, np.random.default_rng(4))
     assert not none.any() and np.array_equal(same, uv)
+
+
+def test_block_gnss_offset_is_added_to_every_position():
+    t, strip = _flight()
+    g = GnssSettings(sigma_m=(0.05, 0.05, 0.1), strip_offset_sigma_m=(0.2, 0.2, 0.3), offset_m=(1.0, -2.0, 12.5))
+    a = gnss_errors(t, strip, N_STRIPS, g, np.random.default_rng(0))
+    b = gnss_errors(t, strip, N_STRIPS, GnssSettings(sigma_m=g.sigma_m, strip_offset_sigma_m=g.strip_offset_sigma_m),
+                    np.random.default_rng(0))
+    np.testing.assert_array_equal(a.block_offset_m, [1.0, -2.0, 12.5])
+    np.testing.assert_allclose(a.total_m - b.total_m, np.broadcast_to([1.0, -2.0, 12.5], a.total_m.shape), atol=1e-12)
+    np.testing.assert_array_equal(a.white_m, b.white_m)  # no other realisation changes
+    np.testing.assert_array_equal(b.block_offset_m, np.zeros(3))
+
+
+def _attitudes(n=2000, seed=4, level=False):
+    """True body attitudes in NED (R_n^l = T at the origin): random heading, a few degrees of roll and pitch."""
+    from iso.rotations import T_NED_ENU, rot_from_rph_deg
+
+    rng = np.random.default_rng(seed)
+    roll, pitch = (np.zeros(n), np.zeros(n)) if level else (rng.normal(0, 3, n), rng.normal(0, 3, n))
+    heading = rng.uniform(-180, 180, n)
+    R_n2l = np.tile(T_NED_ENU, (n, 1, 1))
+    return R_n2l @ rot_from_rph_deg(roll, pitch, heading), R_n2l
+
+
+def _errors(n, form, sigma=(0.005, 0.005, 0.008), bias=(0.01, 0.02, 0.03)):
+    t = 1000.0 + 2.0 * np.arange(n)
+    ins = InsSettings(sigma_deg=sigma, bias_sigma_deg=bias, bias_walk_deg_per_sqrt_s=(0.001, 0.001, 0.001),
+                      error_form=form)
+    return attitude_errors(t, np.zeros(n, int), 1, ins, np.random.default_rng(1), np.random.default_rng(2))
+
+
+def test_euler_errors_are_added_to_the_reported_angles_exactly():
+    from iso.rotations import rph_deg_from_rot, wrap_deg
+    from iso.simulate.sensors import reported_attitude
+
+    R_b2l, R_n2l = _attitudes()
+    e = _errors(len(R_b2l), "euler")
+    assert e.form == "euler"
+    reported = reported_attitude(R_b2l, R_n2l, e)
+    true = np.column_stack(rph_deg_from_rot(np.swapaxes(R_n2l, 1, 2) @ R_b2l))
+    rep = np.column_stack(rph_deg_from_rot(np.swapaxes(R_n2l, 1, 2) @ reported))
+    np.testing.assert_allclose(wrap_deg(rep - true), e.bias_deg + e.noise_deg, atol=1e-9)
+
+
+def test_body_errors_are_a_rotation_vector_in_body_axes():
+    from iso.rotations import exp_so3, geodesic_angle_deg
+    from iso.simulate.sensors import reported_attitude
+
+    R_b2l, _ = _attitudes()
+    e = _errors(len(R_b2l), "body")
+    reported = reported_attitude(R_b2l, None, e)
+    assert geodesic_angle_deg(reported, R_b2l @ exp_so3(np.radians(e.bias_deg + e.noise_deg))).max() < 1e-12
+
+
+def test_euler_and_body_forms_agree_to_first_order_at_level_flight():
+    """Level: R_b^n (r + dr, p + dp, h + dh) = Rz(h) Rz(dh) Ry(dp) Rx(dr) = R_b^n Exp((dr, dp, dh)) + O(d^2). With
+    errors of 0.03 deg (5e-4 rad) the two differ by ~d^2 ~ 1e-7 rad; with roll and pitch of a few degrees by
+    ~d * angle, a few percent of d (the difference a body-axis estimator meets in euler-form data)."""
+    from iso.rotations import geodesic_angle_deg
+    from iso.simulate.sensors import reported_attitude
+
+    n = len(_attitudes(level=True)[0])
+    body, euler = _errors(n, "body"), _errors(n, "euler")
+    np.testing.assert_array_equal(body.bias_deg, euler.bias_deg)  # the same draws, applied two ways
+    size = np.linalg.norm(np.radians(body.bias_deg + body.noise_deg), axis=1)
+    R_b2l, R_n2l = _attitudes(level=True)
+    gap = np.radians(geodesic_angle_deg(reported_attitude(R_b2l, R_n2l, body), reported_attitude(R_b2l, R_n2l, euler)))
+    assert np.all(gap <= size**2 + 1e-15) and gap.max() < 0.01 * size.max()
+    # Tilted by a few degrees, the forms differ at first order in (tilt x error), not only at second.
+    R_b2l, R_n2l = _attitudes(level=False)
+    gap = np.radians(geodesic_angle_deg(reported_attitude(R_b2l, R_n2l, body), reported_attitude(R_b2l, R_n2l, euler)))
+    assert np.median(gap / size) > 0.01

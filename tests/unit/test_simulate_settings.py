@@ -3,6 +3,7 @@
 import dataclasses
 import tomllib
 
+import numpy as np
 import pytest
 
 from iso.errors import InputError
@@ -118,3 +119,68 @@ def test_to_dict_holds_every_set_key_and_is_toml():
     n_unset = sum(getattr(getattr(s, k.split(".")[0]), k.split(".")[1]) is None for k in setting_keys(s))
     assert sum(len(v) for v in d.values() if isinstance(v, dict)) == len(setting_keys(s)) - n_unset
     assert back["plan"]["extra_heights_agl_m"] == [150.0, 180.0]
+
+
+def test_rig_settings_by_override():
+    s = apply_overrides(preset("anshun"), [
+        "rig.cameras=[nadir, forward-45, left-30]", "rig.names=[n, f, l]",
+        "rig.boresights_deg=[[1, -1, 0.5], [0, 0, 2], 1.5]", "rig.lever_arms_m=[[0, 0, 0.1], 0.2, [0, -0.2, 0]]",
+        "rig.focal_mm=[50, 80, 80]"])
+    assert s.rig.cameras == ("nadir", "forward-45", "left-30") and s.rig.camera_names == ("n", "f", "l")
+    assert s.rig.boresights_deg == ((1.0, -1.0, 0.5), (0.0, 0.0, 2.0), (1.5, 1.5, 1.5))
+    assert s.rig.lever_arms_m[1] == (0.2, 0.2, 0.2) and s.rig.focal_mm == (50.0, 80.0, 80.0)
+    quoted = apply_overrides(preset("anshun"), ['rig.cameras=["nadir", "aft-45"]'])
+    assert quoted.rig.cameras == ("nadir", "aft-45") and quoted.rig.camera_names == ("nadir", "aft-45")
+    assert apply_overrides(s, ["rig.cameras=[]", "rig.names=[]", "rig.boresights_deg=[]", "rig.lever_arms_m=[]",
+                               "rig.focal_mm=[]"]).rig == preset("anshun").rig
+    d = s.to_dict()
+    assert tomllib.loads(toml_text(d)) == d  # lists of lists survive the TOML of truth.toml and --print-settings
+
+
+@pytest.mark.parametrize("items, key", [
+    (["rig.cameras=[nadir, sideways-45]"], "rig.cameras"),
+    (["rig.cameras=[nadir, forward-75]"], "rig.cameras"),
+    (["rig.cameras=[nadir, nadir]"], "rig.cameras"),
+    (["rig.cameras=[nadir, nadir]", "rig.names=[a, a]"], "rig.names"),
+    (["rig.cameras=[nadir, forward-45]", "rig.names=[a, b c]"], "rig.names"),
+    (["rig.cameras=[nadir, forward-45]", "rig.boresights_deg=[[0, 0, 0]]"], "rig.boresights_deg"),
+    (["rig.cameras=[nadir, forward-45]", "rig.boresights_deg=[[0, 0, 0], [0, 3.5, 0]]"], "rig.boresights_deg"),
+    (["rig.cameras=[nadir, forward-45]", "rig.boresights_deg=[[0, 0, 0], [0, 0]]"], "rig.boresights_deg"),
+    (["rig.cameras=[nadir, forward-45]", "rig.lever_arms_m=[[0, 0, 0], [0, 0, 99]]"], "rig.lever_arms_m"),
+    (["rig.cameras=[nadir, forward-45]", "rig.focal_mm=[50, 0]"], "rig.focal_mm"),
+    (["rig.focal_mm=[50]"], "rig.focal_mm"),
+    (["rig.boresights_deg=7"], "rig.boresights_deg"),
+    (["ins.error_form=quaternion"], "ins.error_form"),
+    (["gnss.offset_m=[0, 0, 2000]"], "gnss.offset_m"),
+    (["mount.nominal=oblique"], "mount.nominal"),
+])
+def test_broken_rig_and_error_settings_name_the_key(items, key):
+    with pytest.raises(InputError) as err:
+        apply_overrides(preset("anshun"), items)
+    assert err.value.column == key, str(err.value)
+
+
+def test_new_settings_default_to_the_old_behaviour_and_stay_out_of_compact_dicts():
+    s = preset("anshun")
+    assert s.gnss.offset_m == (0.0, 0.0, 0.0) and s.ins.error_form == "body" and s.rig.cameras == ()
+    assert s.mount.nominal == "nadir"
+    compact = s.to_dict(compact=True)
+    assert "rig" not in compact and "offset_m" not in compact["gnss"] and "error_form" not in compact["ins"]
+    on = apply_overrides(s, ["gnss.offset_m=[0, 0, 10]", "ins.error_form=euler", "rig.cameras=[nadir]"]).to_dict(
+        compact=True)
+    assert on["gnss"]["offset_m"] == [0.0, 0.0, 10.0] and on["ins"]["error_form"] == "euler"
+    assert on["rig"]["cameras"] == ["nadir"]
+    assert apply_overrides(s, ["mount.nominal=left-20"]).mount.nominal == "left-20"
+
+
+def test_oblique_rig_preset_is_a_five_camera_oblique_rig():
+    from iso.simulate.plan import mount_matrix
+
+    s = preset("oblique-rig")
+    assert s.rig.cameras == ("nadir", "forward-45", "aft-45", "left-45", "right-45")
+    assert len(set(s.rig.boresights_deg)) == 5
+    assert all(1.0 <= abs(a) <= 2.0 for b in s.rig.boresights_deg for a in b)
+    assert all(0.03 <= max(abs(x) for x in lever) <= 0.5 for lever in s.rig.lever_arms_m)
+    assert s.plan.strips * s.plan.images_per_strip * len(s.rig.cameras) >= 200
+    tilt = [np.degrees(np.arccos((mount_matrix(m) @ [0, 0, -1.0])[2])) for m in s.rig.cameras]
+    np.testing.assert_allclose(tilt, [0, 45, 45, 45, 45], atol=1e-9)

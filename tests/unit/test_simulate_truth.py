@@ -64,7 +64,13 @@ def test_truth_folder_holds_its_files_and_settings(tmp_path):
     assert sorted(p.name for p in (folder / "truth").iterdir()) == sorted(TRUTH_FILES)
     truth = tomllib.loads((folder / "truth" / "truth.toml").read_text())
     assert truth["seed"] == 9 and truth["flight"] == "calibration" and truth["preset"] == "anshun"
-    assert truth["settings"] == flight.settings.to_dict()
+    # Every setting, but those added later while at their defaults (so that older truths read the same).
+    assert truth["settings"] == flight.settings.to_dict(compact=True)
+    full = flight.settings.to_dict()
+    assert set(full) - set(truth["settings"]) == {"rig"}
+    assert {k for k in full["gnss"] if k not in truth["settings"]["gnss"]} == {"offset_m"}
+    assert {k for k in full["ins"] if k not in truth["settings"]["ins"]} == {"error_form"}
+    assert "cameras" not in truth and "gnss_offset_m" not in truth and "attitude_error_form" not in truth
     assert truth["boresight_deg"] == list(flight.settings.mount.boresight_deg)
     assert truth["lever_arm_m"] == list(flight.settings.mount.lever_arm_m)
     assert [s["name"] for s in truth["strips"]] == [s.name for s in flight.plan.strips]
@@ -176,3 +182,84 @@ def test_production_flight_writes_check_points_only(tmp_path):
     block = load_project(folder)
     assert set(block.points.role.tolist()) == {"check"}
     assert tomllib.loads((folder / "truth" / "truth.toml").read_text())["flight"] == "production"
+
+
+# ------------------------------------------------------------------------------------------------------ rigs
+RIG_SMALL = ["strips=2", "images_per_strip=5", "cross_strips=1", "tie_per_image=50", "gcps=6", "check_points=4"]
+
+
+def _write_rig(tmp_path, name="rig", seed=3, extra=()):
+    flight = simulate(apply_overrides(preset("oblique-rig"), RIG_SMALL + list(extra)), seed)
+    return flight, write_flight(tmp_path / name, flight)
+
+
+def test_rig_truth_holds_every_camera(tmp_path):
+    from iso.simulate.truth import read_camera_truth
+
+    flight, folder = _write_rig(tmp_path)
+    truth = tomllib.loads((folder / "truth" / "truth.toml").read_text())
+    names = list(flight.settings.rig.names)
+    assert list(truth["cameras"]) == names
+    for k, name in enumerate(names):
+        table = truth["cameras"][name]
+        assert table["boresight_deg"] == list(flight.settings.rig.boresights_deg[k])
+        assert table["lever_arm_m"] == list(flight.settings.rig.lever_arms_m[k])
+        assert table["mount"] == flight.settings.rig.cameras[k]
+    # The top-level keys are the first camera's (what a one-camera reader of the truth sees).
+    assert truth["boresight_deg"] == list(flight.settings.rig.boresights_deg[0])
+    assert truth["settings"]["rig"]["cameras"] == list(flight.settings.rig.cameras)
+    # Read back, in the project's camera order.
+    block = load_project(folder)
+    back = read_camera_truth(folder / "truth", [c.name for c in block.config.cameras])
+    for got, want in zip(back, flight.truth.cameras):
+        assert got.name == want.name and got.mount == want.mount
+        np.testing.assert_array_equal(got.R_c2b, want.R_c2b)
+        np.testing.assert_array_equal(got.boresight_deg, want.boresight_deg)
+        np.testing.assert_array_equal(got.lever_arm_m, want.lever_arm_m)
+    assert [c.name for c in read_camera_truth(folder / "truth", names[::-1])] == names[::-1]
+
+
+def test_rig_truth_poses_per_image_rebuild_the_observations(tmp_path):
+    from iso.compare import read_truth
+
+    flight, folder = _write_rig(tmp_path, extra=["observations.sigma_px=0"])
+    t = _truth_from_files(folder)
+    assert t["ti"]["image"] == flight.block.images.ids.tolist()  # one row per image, (exposure, camera)
+    block = load_project(folder)
+    record = read_truth(folder, block)
+    assert np.max(geodesic_angle_deg(record.R_c2l, flight.truth.R_c2l)) < FILE_ANGLE_ATOL_DEG
+    assert np.abs(record.C_l - flight.truth.C_l).max() < FILE_POSITION_ATOL_M
+    obs = block.observations
+    index = {p: k for k, p in enumerate(flight.truth.point_ids.tolist())}
+    pts = np.array([index[p] for p in obs.point_id.tolist()])
+    for k, camera in enumerate(block.config.cameras):
+        sel = block.images.camera[obs.image_index] == k
+        uv, _ = camera.project(record.R_c2l[obs.image_index[sel]], record.C_l[obs.image_index[sel]],
+                               flight.truth.point_xyz_l[pts[sel]])
+        assert np.abs(uv - obs.uv_px[sel]).max() < FILE_PIXEL_ATOL_PX
+
+
+def test_rig_same_seed_same_bytes(tmp_path):
+    _, a = _write_rig(tmp_path, "a", seed=4)
+    _, b = _write_rig(tmp_path, "b", seed=4)
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert len(files) == 4 + len(TRUTH_FILES)
+    for rel in files:
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_gnss_offset_and_euler_form_are_recorded(tmp_path):
+    from iso.simulate.truth import read_gnss_offset_m
+
+    flight, folder = _write(tmp_path, extra=["gnss.offset_m=[0, 0, 12.5]", "ins.error_form=euler"])
+    truth = tomllib.loads((folder / "truth" / "truth.toml").read_text())
+    assert truth["gnss_offset_m"] == [0.0, 0.0, 12.5] and truth["attitude_error_form"] == "euler"
+    assert truth["settings"]["gnss"]["offset_m"] == [0.0, 0.0, 12.5]
+    assert truth["settings"]["ins"]["error_form"] == "euler"
+    np.testing.assert_array_equal(read_gnss_offset_m(folder / "truth"), [0.0, 0.0, 12.5])
+    ti = read_csv(folder / "truth" / "images.csv")
+    np.testing.assert_allclose(_num(ti, "gnss_u_m")[:, 0] - flight.truth.gnss.white_m[:, 2], 12.5, atol=1e-9)
+    assert "roll (x)" in (folder / "truth" / "images.csv").read_text().split("\n")[1]
+    # Without them, neither key (and the reader says 0).
+    _, plain = _write(tmp_path, "plain")
+    np.testing.assert_array_equal(read_gnss_offset_m(plain / "truth"), np.zeros(3))
