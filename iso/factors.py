@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from iso.errors import InputError
-from iso.keys import boresight_key, bias_key, gnss_shift_key, keys_of, lever_arm_key, point_key
+from iso.keys import boresight_key, bias_key, gnss_drift_key, gnss_shift_key, keys_of, lever_arm_key, point_key
 from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg
 
 ROBUST_KERNELS = ("huber", "cauchy")
@@ -106,6 +106,14 @@ def gnss_shift_prior(strip: int, sigma_m, shift_m=(0.0, 0.0, 0.0)):
 
     return gtsam.PriorFactorPoint3(gnss_shift_key(strip), _vec3(shift_m, "shift_m"),
                                    diagonal_noise(sigmas3(sigma_m, "GNSS shift sigma_m")))
+
+
+def gnss_drift_prior(unit: int, sigma_m_per_s, drift_m_per_s=(0.0, 0.0, 0.0)):
+    """Prior on the GNSS drift of shift unit ``unit`` (local ENU, m/s), by default zero, with σ in m/s."""
+    import gtsam
+
+    return gtsam.PriorFactorPoint3(gnss_drift_key(unit), _vec3(drift_m_per_s, "drift_m_per_s"),
+                                   diagonal_noise(sigmas3(sigma_m_per_s, "GNSS drift sigma_m_per_s")))
 
 
 def bias_prior(k: int, sigma_rad, bias_rad=(0.0, 0.0, 0.0)):

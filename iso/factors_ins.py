@@ -9,7 +9,8 @@ centre minus GNSS/INS reference point, body axes, m). The true body attitude is 
 * INS attitude: the INS reports ``R~ = R_b2l Exp(g + noise)``; predicted ``R^ = R_i B^T K^T Exp(g)``;
   error ``e = Log(R^^T R~)`` in body axes (rad).
 * GNSS position: the reference point ``p^ = C_i - R_i B^T K^T l`` (the lever arm turns with the body, never with
-  the camera alone); measured ``p~ = p + s + noise`` with the strip shift s; error ``p^ + s - p~`` (local, m).
+  the camera alone); measured ``p~ = p + s + d (t - t0) + noise`` with the GNSS shift s of the block or strip and
+  its drift d; error ``p^ + s + d (t - t0) - p~`` (local, m).
 
 Tangent spaces are GTSAM's: ``Pose3.retract`` perturbs on the right, ``R_i Exp(w)``, ``C_i + R_i v``, with the
 tangent ordered (w, v); ``Rot3.retract`` is ``B Exp(beta)`` (CV camera axes); Vector and Point3 add. With
@@ -17,7 +18,7 @@ tangent ordered (w, v); ``Rot3.retract`` is ``B Exp(beta)`` (CV camera axes); Ve
 
 * ``de/dw = -Jr^-1(e) R~^T R_i``, ``de/dbeta = +Jr^-1(e) R~^T R_i``, ``de/dg = -Jr^-1(e) E^T Jr(g)``;
 * ``dp^/dw = R_i [u]x`` with ``u = B^T K^T l``, ``dp^/dv = R_i``, ``dp^/dbeta = -R_i [u]x``,
-  ``dp^/dl = -R_i B^T K^T``, ``de/ds = I``.
+  ``dp^/dl = -R_i B^T K^T``, ``de/ds = I``, ``de/dd = (t - t0) I``.
 
 Noise of the attitude factor: the INS σ of (roll, pitch, heading) are used as the σ of the body-axes rotation
 (x, y, z). This small-angle identification is exact for a level body: a perturbation (dr, dp, dh) of the Euler
@@ -32,7 +33,7 @@ import numpy as np
 
 from iso.errors import InputError
 from iso.factors import covariance_noise, diagonal_noise, sigmas3
-from iso.keys import bias_key, boresight_key, gnss_shift_key, lever_arm_key, pose_key
+from iso.keys import bias_key, boresight_key, gnss_drift_key, gnss_shift_key, lever_arm_key, pose_key
 from iso.rotations import F_CV_PHOTO, check_rotation, skew
 
 
@@ -151,12 +152,15 @@ def imu_attitude_factor(image: int, camera: int, R_b2l_measured, R_c2b_mount, si
 
 def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c2b_mount, *,
                          lever_arm_m=None, fixed_boresight_cv=None, shift_strip: int | None = None,
-                         checked: bool = False):
-    """GNSS position factor of ``image`` -> ``gtsam.CustomFactor`` with error ``p^ + s - p~`` (local ENU, m).
+                         drift_dt_s: float | None = None, checked: bool = False):
+    """GNSS position factor of ``image`` -> ``gtsam.CustomFactor`` with error ``p^ + s + d dt - p~`` (local ENU,
+    m).
 
     Keys: :func:`~iso.keys.pose_key` (image); :func:`~iso.keys.boresight_key` (camera) unless
     ``fixed_boresight_cv`` is given; :func:`~iso.keys.lever_arm_key` (camera) unless ``lever_arm_m`` (fixed,
-    body axes, m) is given; :func:`~iso.keys.gnss_shift_key` (shift_strip) if given. ``p_l_measured``: the
+    body axes, m) is given; :func:`~iso.keys.gnss_shift_key` (shift_strip: the shift unit, the block or a strip)
+    if given, and with ``drift_dt_s`` (the exposure time minus the unit's t0, s) :func:`~iso.keys.gnss_drift_key`
+    of the same unit. ``p_l_measured``: the
     GNSS/INS reference point in the local frame; ``sigma_enu_m``: σ (east, north, up), m. ``checked``: the
     rotations were validated by the caller (as in :func:`imu_attitude_factor`).
     """
@@ -174,7 +178,7 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
             raise InputError(f"lever_arm_m must be 3 finite numbers, got {np.asarray(lever_arm_m).tolist()}")
     model = diagonal_noise(sigmas3(sigma_enu_m, "GNSS sigma_enu_m"))
     keys = [pose_key(image)]
-    i_b = i_l = i_s = None
+    i_b = i_l = i_s = i_d = None
     if B_fixed is None:
         i_b = len(keys)
         keys.append(boresight_key(camera))
@@ -184,6 +188,12 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
     if shift_strip is not None:
         i_s = len(keys)
         keys.append(gnss_shift_key(shift_strip))
+        if drift_dt_s is not None:
+            i_d = len(keys)
+            keys.append(gnss_drift_key(shift_strip))
+            dt = float(drift_dt_s)
+    elif drift_dt_s is not None:
+        raise InputError("a GNSS drift needs its shift unit (shift_strip)")
 
     def error(this, values, H):
         ks = this.keys()
@@ -192,6 +202,8 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
         B = values.atRot3(ks[i_b]).matrix() if i_b is not None else B_fixed
         lever = values.atPoint3(ks[i_l]) if i_l is not None else l_fixed
         shift = values.atPoint3(ks[i_s]) if i_s is not None else 0.0
+        if i_d is not None:
+            shift = shift + dt * values.atPoint3(ks[i_d])
         if H is None:
             return reference_point(R_i, pose.translation(), B, K, lever) + shift - p_meas
         p, H_pose, H_b, H_l = reference_point(R_i, pose.translation(), B, K, lever, jacobians=True)
@@ -202,6 +214,8 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
             H[i_l] = H_l
         if i_s is not None:
             H[i_s] = np.eye(3)
+        if i_d is not None:
+            H[i_d] = dt * np.eye(3)
         return p + shift - p_meas
 
     return gtsam.CustomFactor(model, keys, error)

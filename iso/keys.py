@@ -14,8 +14,10 @@ letter  family        index                                 value type          
                                                                                 reference point, body FRD, m
 ``g``   bias          attitude-bias state k (a strip or a   Vector (size 3)     INS attitude error, body axes,
                       knot in time; the builder numbers)                        rad (``R_ins = R_b2l Exp(g)``)
-``s``   gnss_shift    strip index                           Point3              GNSS offset of a strip, local
-                                                                                ENU, m
+``s``   gnss_shift    shift unit (the block, or a strip)    Point3              GNSS offset of the block or of a
+                                                                                strip, local ENU, m
+``d``   gnss_drift    shift unit                            Point3              GNSS drift of that unit, local
+                                                                                ENU, m/s
 ``p``   point         point index j (tie points and GCPs)   Point3              ground point, local ENU, m
 ``k``   calibration   camera index                          ``gtsam.Cal3DS2``   intrinsics (self-calibration)
 ======  ============  ====================================  ==================  ===============================
@@ -58,7 +60,8 @@ KEY_FAMILIES: dict[str, KeyFamily] = {
         KeyFamily("b", "boresight", "camera", "Rot3", "boresight of camera"),
         KeyFamily("a", "lever_arm", "camera", "Point3", "lever arm of camera"),
         KeyFamily("g", "bias", "bias state", "Vector", "attitude-bias state"),
-        KeyFamily("s", "gnss_shift", "strip", "Point3", "GNSS shift of strip"),
+        KeyFamily("s", "gnss_shift", "shift unit", "Point3", "GNSS shift of unit"),
+        KeyFamily("d", "gnss_drift", "shift unit", "Point3", "GNSS drift of unit"),
         KeyFamily("p", "point", "point", "Point3", "ground point"),
         KeyFamily("k", "calibration", "camera", "Cal3DS2", "calibration of camera"),
     )
@@ -121,9 +124,14 @@ def bias_key(k: int) -> int:
     return _symbol("bias", k)
 
 
-def gnss_shift_key(strip: int) -> int:
-    """Key of the GNSS shift (Point3, local ENU, m) of strip ``strip``."""
-    return _symbol("gnss_shift", strip)
+def gnss_shift_key(unit: int) -> int:
+    """Key of the GNSS shift (Point3, local ENU, m) of shift unit ``unit`` (the block, or a strip)."""
+    return _symbol("gnss_shift", unit)
+
+
+def gnss_drift_key(unit: int) -> int:
+    """Key of the GNSS drift (Point3, local ENU, m/s) of shift unit ``unit``."""
+    return _symbol("gnss_drift", unit)
 
 
 def point_key(j: int) -> int:

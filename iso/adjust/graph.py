@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError
-from iso.factors import (bias_prior, bias_random_walk, covariance_noise, diagonal_noise, gcp_prior, gnss_shift_prior,
-                         projection_factors)
+from iso.factors import (bias_prior, bias_random_walk, covariance_noise, diagonal_noise, gcp_prior, gnss_drift_prior,
+                         gnss_shift_prior, projection_factors)
 from iso.factors_ins import gnss_position_factor, imu_attitude_factor
 from iso.keys import boresight_key, calibration_key, lever_arm_key
 from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation, log_so3, rot_from_angles_deg
@@ -24,7 +24,8 @@ from iso.adjust.values import cal3ds2_from_camera, uses_ideal_pixels
 
 #: Kinds of factor in the order they are added (the keys of :class:`FactorSpans`).
 FACTOR_KINDS = ("projection_gcp", "projection_tie", "attitude", "gnss", "gcp_prior", "boresight_prior",
-                "lever_arm_prior", "bias_prior", "bias_walk", "gnss_shift_prior", "calibration_prior")
+                "lever_arm_prior", "bias_prior", "bias_walk", "gnss_shift_prior", "gnss_drift_prior",
+                "calibration_prior")
 #: Intrinsics held by self-calibration, as σ of a prior: skew (px), k1, k2, p1, p2 (unitless), and fy - fx (px).
 HELD_SKEW_PX = 1e-4
 HELD_DISTORTION = 1e-5
@@ -112,14 +113,16 @@ def gnss_factors(block, layout) -> list:
     """One GNSS position factor per image; lever arm in body axes, unknown or fixed; optional strip shift."""
     imgs, M = block.images, _checked_mount(block)
     fixed = _fixed_boresights(layout)
+    unit = layout.shift_of_image
+    dt = None if unit is None else np.asarray(imgs.time_s, dtype=float) - layout.shift_times_s[unit]
     out = []
     for i in range(layout.n_images):
         c = int(imgs.camera[i])
         fixed_lever = None if layout.estimates_lever_arm(c) else layout.mounts[c].lever_arm_m
         out.append(gnss_position_factor(
             i, c, imgs.position_l[i], imgs.sigma_position_m[i], M, lever_arm_m=fixed_lever,
-            fixed_boresight_cv=fixed[c], shift_strip=int(layout.strip_of_image[i]) if layout.gnss_shift else None,
-            checked=True))
+            fixed_boresight_cv=fixed[c], shift_strip=None if unit is None else int(unit[i]),
+            drift_dt_s=float(dt[i]) if layout.gnss_drift else None, checked=True))
     return out
 
 
@@ -213,10 +216,15 @@ def bias_factors(block, layout) -> tuple[list, list]:
 
 
 def gnss_shift_priors(layout) -> list:
-    """A zero prior on each strip's GNSS shift."""
-    if not layout.gnss_shift:
+    """A zero prior on the GNSS shift of each unit (the block, or each strip)."""
+    return [gnss_shift_prior(u, layout.gnss_shift_sigma_m) for u in range(layout.n_shift)]
+
+
+def gnss_drift_priors(layout) -> list:
+    """A zero prior on the GNSS drift of each unit (with ``gnss_drift``)."""
+    if not layout.gnss_drift:
         return []
-    return [gnss_shift_prior(s, layout.gnss_shift_sigma_m) for s in range(len(layout.strip_names))]
+    return [gnss_drift_prior(u, layout.gnss_drift_sigma_m_per_s) for u in range(layout.n_shift)]
 
 
 def _fx_equals_fy(camera: int):
@@ -264,7 +272,8 @@ def build_graph(block, layout):
              "attitude": attitude_factors(block, layout), "gnss": gnss_factors(block, layout),
              "gcp_prior": gcp_priors(block, layout), "boresight_prior": boresight_priors(layout),
              "lever_arm_prior": lever_arm_priors(layout), "bias_prior": bias_p, "bias_walk": bias_w,
-             "gnss_shift_prior": gnss_shift_priors(layout), "calibration_prior": calibration_priors(block, layout)}
+             "gnss_shift_prior": gnss_shift_priors(layout), "gnss_drift_prior": gnss_drift_priors(layout),
+             "calibration_prior": calibration_priors(block, layout)}
     for kind in FACTOR_KINDS:
         start = graph.size()
         part = parts[kind]

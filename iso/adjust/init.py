@@ -73,8 +73,9 @@ def initial_state(block, layout) -> tuple[BlockState, list]:
                           else np.eye(3) for c in range(n_cam)])
     lever = np.stack([layout.mounts[c].lever_arm_m if c in layout.mounts else np.zeros(3) for c in range(n_cam)])
     state = BlockState(R_c2l=R_c2l, C_l=C_l, X_l=X, boresight=boresight, lever_arm_m=lever,
-                       bias_rad=np.zeros((layout.n_bias, 3)), gnss_shift_m=np.zeros((len(layout.strip_names), 3)),
-                       cameras=tuple(block.config.cameras))
+                       bias_rad=np.zeros((layout.n_bias, 3)), gnss_shift_m=np.zeros((layout.n_shift, 3)),
+                       cameras=tuple(block.config.cameras),
+                       gnss_drift_m_per_s=np.zeros((layout.n_shift, 3)) if layout.gnss_drift else None)
     return state, dropped
 
 

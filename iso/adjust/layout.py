@@ -48,8 +48,8 @@ class Layout:
     gcp_row: np.ndarray                      # (P,) row in block.points of a GCP, -1 for a tie point
     obs_rows: np.ndarray                     # (M,) rows of block.observations that enter
     obs_point: np.ndarray                    # (M,) point index j of each
-    gnss_shift: bool
-    gnss_shift_sigma_m: float
+    gnss_shift: str | None                   # None | 'block' | 'strip'
+    gnss_shift_sigma_m: float | None
     self_calibration: bool
     calibration_sigma_px: float
     attitude_noise: str
@@ -57,10 +57,20 @@ class Layout:
     robust_threshold_px: float
     mounts: Mapping[int, MountPrior]
     excluded: dict = field(default_factory=dict)
+    shift_of_image: np.ndarray | None = None  # (N,) GNSS shift unit of each image
+    shift_names: np.ndarray | None = None     # (U,) 'block', or the strips' names
+    shift_times_s: np.ndarray | None = None   # (U,) t0 of each unit: the mean of its exposure times
+    gnss_drift: bool = False
+    gnss_drift_sigma_m_per_s: float = 0.0
 
     @property
     def n_points(self) -> int:
         return len(self.point_ids)
+
+    @property
+    def n_shift(self) -> int:
+        """Number of GNSS shift units (0 without shifts)."""
+        return 0 if self.shift_names is None else len(self.shift_names)
 
     @property
     def n_bias(self) -> int:
@@ -99,6 +109,22 @@ def _bias_states(block, model: str, strip_of_image: np.ndarray, knot_interval_s:
     k = k.astype(np.int64)
     times = np.bincount(k, weights=t) / np.bincount(k)
     return k, times
+
+
+def _shift_units(block, mode: str | None, strip_names, strip_of_image):
+    """(unit of each image, unit names, unit reference times) of the GNSS shifts, or Nones without."""
+    if mode is None:
+        return None, None, None
+    t = np.asarray(block.images.time_s, dtype=float)
+    if mode == "block":
+        unit = np.zeros(len(t), dtype=np.int64)
+        names = np.array(["block"], dtype=object)
+    else:
+        unit, names = np.asarray(strip_of_image, dtype=np.int64), strip_names
+    if not np.all(np.isfinite(t)):
+        raise InputError("GNSS shifts need finite exposure times", column="time_s")
+    times = np.bincount(unit, weights=t, minlength=len(names)) / np.bincount(unit, minlength=len(names))
+    return unit, names, times
 
 
 def _points(block):
@@ -188,11 +214,17 @@ def make_layout(block, options, calibration=None, drop_points=()) -> Layout:
         excluded["tie_points_dropped"] = sorted(drop)
     cameras = tuple(int(c) for c in np.unique(block.images.camera))
     mounts = _mount_priors(block, cameras, calibration, options.estimate_lever_arm(block))
+    shift_of_image, shift_names, shift_times = _shift_units(block, options.gnss_shift, strip_names, strip_of_image)
+    if options.gnss_shift == "block" and not np.any(gcp_row >= 0):
+        raise InputError("a block GNSS shift (gnss_shift 'block') needs GCPs measured in the images: only ground "
+                         "control separates an offset of every GNSS position from the ground; measure GCPs, or "
+                         "correct the positions and adjust without the shift", column="gnss_shift")
     return Layout(
         n_images=len(block.images), cameras=cameras, strip_names=strip_names, strip_of_image=strip_of_image,
         bias_model=model, bias_of_image=bias_of_image, bias_times_s=bias_times, point_ids=ids, gcp_row=gcp_row,
         obs_rows=rows, obs_point=inverse, gnss_shift=options.gnss_shift,
-        gnss_shift_sigma_m=float(options.gnss_shift_sigma_m), self_calibration=options.self_calibration,
+        gnss_shift_sigma_m=options.shift_sigma_m(), self_calibration=options.self_calibration,
         calibration_sigma_px=float(options.calibration_sigma_px), attitude_noise=options.attitude_noise,
         robust=options.robust, robust_threshold_px=float(options.robust_threshold_px), mounts=mounts,
-        excluded=excluded)
+        excluded=excluded, shift_of_image=shift_of_image, shift_names=shift_names, shift_times_s=shift_times,
+        gnss_drift=bool(options.gnss_drift), gnss_drift_sigma_m_per_s=float(options.gnss_drift_sigma_m_per_s))

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from iso.errors import NumericalError
-from iso.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_shift_key, lever_arm_key,
-                      parse_key)
+from iso.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
+                      lever_arm_key, parse_key)
 from iso.rotations import F_CV_PHOTO, exp_so3, paper_deg_from_boresight
 
 _JAC_STEP_RAD = 1e-6
@@ -25,7 +25,7 @@ _JAC_STEP_RAD = 1e-6
 
 def shared_keys(layout) -> list[int]:
     """Keys eliminated last: per camera boresight, lever arm and intrinsics (if estimated); strip-model bias
-    states; GNSS shifts. (Random-walk knots are many and stay in the COLAMD part.)"""
+    states; GNSS shifts and drifts. (Random-walk knots are many and stay in the COLAMD part.)"""
     keys = []
     for c in layout.cameras:
         if layout.estimates_boresight(c):
@@ -36,8 +36,9 @@ def shared_keys(layout) -> list[int]:
             keys.append(calibration_key(c))
     if layout.bias_model == "strip":
         keys += [bias_key(k) for k in range(layout.n_bias)]
-    if layout.gnss_shift:
-        keys += [gnss_shift_key(s) for s in range(len(layout.strip_names))]
+    keys += [gnss_shift_key(u) for u in range(layout.n_shift)]
+    if layout.gnss_drift:
+        keys += [gnss_drift_key(u) for u in range(layout.n_shift)]
     return keys
 
 

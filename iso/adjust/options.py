@@ -16,6 +16,11 @@ LEVER_ARM_MODES = ("auto", "estimate", "fixed")
 ATTITUDE_NOISE_MODELS = ("axes", "euler")
 ROBUST_KERNELS = ("huber", "cauchy")
 START_MODES = ("data", "prior")
+GNSS_SHIFT_MODES = ("block", "strip")
+#: Prior σ of the GNSS shifts when not given: a strip shift (m), a block offset (m, "unknown": a non-RTK datum or
+#: antenna-height error reaches tens of metres), a drift (m/s).
+DEFAULT_SHIFT_SIGMA_M = {"strip": 1.0, "block": 100.0}
+DEFAULT_DRIFT_SIGMA_M_PER_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -26,7 +31,11 @@ class AdjustOptions:
       'random-walk' (knots in time, zero-order hold; prior on the first knot, walk σ = q sqrt(Δt) between
       knots); None: ``[gnss_ins].attitude_bias``. ``bias_knot_interval_s``: None = one knot per exposure time,
       else one knot per interval of that many seconds (images in it share the knot).
-    * ``gnss_shift``: one GNSS shift (local ENU) per strip, prior σ ``gnss_shift_sigma_m``.
+    * ``gnss_shift``: None (no GNSS shift), 'block' (one 3D offset of every GNSS position of the flight: a datum
+      or antenna-height error; needs GCPs, which alone separate it from the ground) or 'strip' (one per strip);
+      ``True`` means 'strip' (as before). Measured ``p~ = p + s + d (t - t0) + noise`` with ``t0`` the mean
+      exposure time of the unit. Prior σ ``gnss_shift_sigma_m`` (None: 100 m for 'block', i.e. unknown; 1 m for
+      'strip'); ``gnss_drift`` adds a linear drift ``d`` per unit with prior σ ``gnss_drift_sigma_m_per_s``.
     * ``lever_arm``: 'auto' (unknown with a prior of ``mount.lever_arm_sigma_m`` unless that is 0), 'estimate'
       (unknown; needs σ > 0), 'fixed' (the mount's value).
     * ``attitude_noise``: how the project's attitude σ map to the body-axes rotation error of the INS factor.
@@ -53,8 +62,10 @@ class AdjustOptions:
 
     bias: str | None = None
     bias_knot_interval_s: float | None = None
-    gnss_shift: bool = False
-    gnss_shift_sigma_m: float = 1.0
+    gnss_shift: str | bool | None = None
+    gnss_shift_sigma_m: float | None = None
+    gnss_drift: bool = False
+    gnss_drift_sigma_m_per_s: float = DEFAULT_DRIFT_SIGMA_M_PER_S
     lever_arm: str = "auto"
     attitude_noise: str = "axes"
     self_calibration: bool = False
@@ -82,20 +93,40 @@ class AdjustOptions:
             raise InputError(f"start must be one of {START_MODES}, got {self.start!r}", column="start")
         if self.robust is not None and self.robust not in ROBUST_KERNELS:
             raise InputError(f"robust must be None or one of {ROBUST_KERNELS}, got {self.robust!r}", column="robust")
-        for name in ("gnss_shift_sigma_m", "calibration_sigma_px", "robust_threshold_px", "rel_tol", "abs_tol"):
+        if self.gnss_shift is True:
+            object.__setattr__(self, "gnss_shift", "strip")
+        elif self.gnss_shift is False:
+            object.__setattr__(self, "gnss_shift", None)
+        if self.gnss_shift is not None and self.gnss_shift not in GNSS_SHIFT_MODES:
+            raise InputError(f"gnss_shift must be None or one of {GNSS_SHIFT_MODES}, got {self.gnss_shift!r}",
+                             column="gnss_shift")
+        if self.gnss_drift and self.gnss_shift is None:
+            raise InputError("gnss_drift needs a gnss_shift ('block' or 'strip'): the drift is per shift unit",
+                             column="gnss_drift")
+        if self.gnss_shift_sigma_m is not None:
+            _positive(self, "gnss_shift_sigma_m")
+        for name in ("gnss_drift_sigma_m_per_s", "calibration_sigma_px", "robust_threshold_px", "rel_tol",
+                     "abs_tol"):
             _positive(self, name)
         if self.bias_knot_interval_s is not None:
             _positive(self, "bias_knot_interval_s")
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise InputError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
                              column="max_iterations")
-        for name in ("gnss_shift", "self_calibration", "pose_sigmas", "a_posteriori", "quiet"):
+        for name in ("gnss_drift", "self_calibration", "pose_sigmas", "a_posteriori", "quiet"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}", column=name)
 
     def with_(self, **changes) -> "AdjustOptions":
         """A copy with some options changed (validated again)."""
         return replace(self, **changes)
+
+    def shift_sigma_m(self) -> float | None:
+        """The prior σ of the GNSS shifts in force (None without shifts)."""
+        if self.gnss_shift is None:
+            return None
+        return self.gnss_shift_sigma_m if self.gnss_shift_sigma_m is not None else \
+            DEFAULT_SHIFT_SIGMA_M[self.gnss_shift]
 
     def bias_model(self, block) -> str:
         """The bias model in force for ``block``: this option, else the project's."""

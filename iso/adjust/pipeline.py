@@ -18,12 +18,13 @@ from iso.adjust.marginals import (correlation, joint_covariance, key_dims, paper
                                   recover_covariances, shared_keys)
 from iso.adjust.options import AdjustOptions
 from iso.adjust.residuals import degrees_of_freedom, residuals_by_type
-from iso.adjust.result import AdjustmentResult, BiasEstimate, MountEstimate
+from iso.adjust.result import AdjustmentResult, BiasEstimate, GnssShiftEstimate, MountEstimate
 from iso.adjust.solve import solve
 from iso.adjust.start import data_start
 from iso.adjust.values import state_from_values, values_from_state
 from iso.errors import InputError
-from iso.keys import bias_key, boresight_key, calibration_key, gnss_shift_key, lever_arm_key, parse_key, pose_key
+from iso.keys import (bias_key, boresight_key, calibration_key, gnss_drift_key, gnss_shift_key, lever_arm_key, parse_key,
+                      pose_key)
 from iso.rotations import F_CV_PHOTO, paper_deg_from_boresight
 
 #: Intrinsics reported with self-calibration: (fx, u0, v0) in the Cal3DS2 tangent (fx, fy, s, u0, v0, k1..p2).
@@ -51,7 +52,9 @@ def _label(names, key, d: int) -> list[str]:
         return [f"{names['camera'][index]}:{a}" for a in ("focal_px", "cx_px", "cy_px")]
     if family.name == "bias":
         return [f"bias[{names['strip'][index]}]_{a}" for a in ("x", "y", "z")]
-    return [f"gnss_shift[{names['strip'][index]}]_{a}" for a in ("e", "n", "u")]
+    if family.name == "gnss_drift":
+        return [f"gnss_drift[{names['shift'][index]}]_{a}" for a in ("e", "n", "u")]
+    return [f"gnss_shift[{names['shift'][index]}]_{a}" for a in ("e", "n", "u")]
 
 
 def _boundary_jacobian(keys, values, state):
@@ -126,6 +129,46 @@ def _recover(layout, solution, options, boresight0):
     return cov, cross, cov_extra
 
 
+def _with_start_shift(state, layout, offset):
+    """The data start moved into the GCPs' datum when GNSS shifts are estimated: each unit's shift starts at the
+    block offset the data start measured (GNSS minus GCPs), the cameras and tie points move by minus that offset
+    (the GCPs stay where they were surveyed)."""
+    if offset is None or layout.n_shift == 0:
+        return state
+    s = np.asarray(offset.offset_m, dtype=float)
+    X = np.asarray(state.X_l, dtype=float) - np.where(layout.is_gcp[:, None], 0.0, s)
+    return state.with_(C_l=np.asarray(state.C_l) - s, X_l=X, gnss_shift_m=np.tile(s, (layout.n_shift, 1)))
+
+
+#: A GNSS offset against the GCPs is reported when its mean over the images exceeds this many standard errors
+#: (declared σ / sqrt(N)) and the declared σ of one image (below that it changes nothing a user sees).
+GNSS_OFFSET_SE = 5.0
+
+
+def _gnss_warnings(block, layout, arrays, start) -> list[str]:
+    """A warning when the adjusted positions sit consistently off the GNSS ones although no GNSS shift is
+    estimated and GCPs hold the block: a datum, geoid or antenna-height offset of the GNSS."""
+    if layout.n_shift or not layout.is_gcp.any():
+        return []
+    r = np.asarray(arrays["gnss_m"])  # adjusted minus measured
+    sigma = np.median(np.asarray(block.images.sigma_position_m), axis=0)
+    mean = -r.mean(axis=0)  # GNSS minus adjusted
+    se = sigma / np.sqrt(len(r))
+    off = (np.abs(mean) > GNSS_OFFSET_SE * se) & (np.abs(mean) > sigma)
+    if not off.any():
+        return []
+    text = ", ".join(f"{a} {m:+.3f} m" for a, m, o in zip(("east", "north", "up"), mean, off) if o)
+    source = ""
+    if start is not None and start.gnss_offset is not None:
+        o = start.gnss_offset.offset_m
+        source = (f"; the GCPs intersected from the GNSS-held block before the adjustment were off by ({o[0]:+.2f}, "
+                  f"{o[1]:+.2f}, {o[2]:+.2f}) m")
+    return [f"the GNSS positions disagree with the GCPs: on average they lie {text} from the adjusted ones (declared "
+            f"sigma {sigma[2]:.3f} m up, standard error of the mean {se[2]:.4f} m){source}. A datum, geoid or "
+            "antenna-height offset? Estimate it with --gnss-shift block (AdjustOptions(gnss_shift='block')); a "
+            "vertical lever-arm error looks the same in a flight without oblique or banked images"]
+
+
 def adjust_block(block, calibration=None, options: AdjustOptions | None = None) -> AdjustmentResult:
     """The integrated sensor orientation of ``block`` (:class:`iso.block.Block`) -> :class:`AdjustmentResult`.
 
@@ -142,7 +185,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     start = None
     if options.start == "data":
         start = data_start(block, layout, state0)
-        state0 = start.state
+        state0 = _with_start_shift(start.state, layout, start.gnss_offset)
         dropped = undetermined_points(block, layout, state0)
         if not options.quiet:
             print(f"iso adjust: {start.summary()}", file=sys.stderr)
@@ -174,7 +217,8 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     starts = np.concatenate([[0], np.cumsum(sizes)])
     cov_of = {k: cov[starts[i]:starts[i + 1], starts[i]:starts[i + 1]] for i, k in enumerate(keys)}
     clock.lap("marginal")
-    names = {"camera": [c.name for c in block.config.cameras], "strip": layout.strip_names.tolist()}
+    names = {"camera": [c.name for c in block.config.cameras], "strip": layout.strip_names.tolist(),
+             "shift": [] if layout.shift_names is None else layout.shift_names.tolist()}
     labels = [lab for k, d in zip(keys, sizes) for lab in _label(names, k, d)]
     mounts = _mounts(block, layout, state, cov_of)
     c0 = layout.cameras[0]
@@ -187,18 +231,32 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
                              for i in range(layout.n_images)])
     clock.lap("marginal_extra")
     stats, arrays, chi2 = residuals_by_type(block, layout, state, graph, spans, solution.values)
+    extra = {}
+    if layout.robust is not None:  # sigma0 of the robust cost: blunders the kernel has down-weighted do not count
+        extra["chi2_gaussian"] = chi2
+        chi2 = 2.0 * float(graph.error(solution.values))
+    warnings = _gnss_warnings(block, layout, arrays, start)
     clock.lap("residuals")
     clock.timing["total"] = time.perf_counter() - clock.t0
-    shift_cov = np.stack([cov_of[gnss_shift_key(s)] for s in range(len(layout.strip_names))]) \
-        if layout.gnss_shift else None
+    shifts = None
+    if layout.n_shift:
+        shifts = GnssShiftEstimate(
+            layout.gnss_shift, layout.shift_names, layout.shift_times_s, state.gnss_shift_m,
+            np.stack([cov_of[gnss_shift_key(u)] for u in range(layout.n_shift)]),
+            state.gnss_drift_m_per_s if layout.gnss_drift else None,
+            np.stack([cov_of[gnss_drift_key(u)] for u in range(layout.n_shift)]) if layout.gnss_drift else None)
     result = AdjustmentResult(
         method="iso", image_ids=block.images.ids, R_c2l=state.R_c2l, C_l=state.C_l, point_ids=layout.point_ids,
         X_l=state.X_l, point_is_gcp=layout.is_gcp, mounts=mounts, bias=bias, strip_names=layout.strip_names,
-        gnss_shift_m=state.gnss_shift_m if layout.gnss_shift else None, gnss_shift_cov_m2=shift_cov,
+        gnss_shift_m=None if shifts is None else shifts.offset_m,
+        gnss_shift_cov_m2=None if shifts is None else shifts.cov_m2, gnss_shifts=shifts,
         sigma0=float(np.sqrt(chi2 / dof)), chi2=chi2, dof=dof, residuals=stats, residual_arrays=arrays,
         correlations=(tuple(labels), correlation(cov)), trace=solution.trace, converged=solution.trace.converged,
         timing_s=clock.timing, excluded=layout.excluded, n_observations=len(layout.obs_rows), pose_cov=pose_cov,
-        options=options)
+        options=options, extra=extra, warnings=tuple(warnings), start=None if start is None else start.as_dict())
+    if not options.quiet:
+        for w in warnings:
+            print(f"iso adjust: warning: {w}", file=sys.stderr)
     return result.scaled_by_sigma0() if options.a_posteriori else result
 
 

@@ -20,7 +20,8 @@ from iso.rotations import F_CV_PHOTO
 
 #: Rows per factor of each kind (per camera the calibration prior has 9 rows and the fy = fx factor one: 5 each).
 _ROWS = {"projection_gcp": 2, "projection_tie": 2, "attitude": 3, "gnss": 3, "gcp_prior": 3, "boresight_prior": 3,
-         "lever_arm_prior": 3, "bias_prior": 3, "bias_walk": 3, "gnss_shift_prior": 3, "calibration_prior": 5}
+         "lever_arm_prior": 3, "bias_prior": 3, "bias_walk": 3, "gnss_shift_prior": 3, "gnss_drift_prior": 3,
+         "calibration_prior": 5}
 
 
 @dataclass(frozen=True)
@@ -87,15 +88,27 @@ def attitude_residuals(block, layout, state) -> np.ndarray:
     return out
 
 
+def gnss_offset_of_images(block, layout, state) -> np.ndarray:
+    """(N, 3) the GNSS shift (plus drift) of each image's unit, ``s + d (t - t0)`` (local ENU, m); zeros without."""
+    if layout.shift_of_image is None:
+        return np.zeros((layout.n_images, 3))
+    u = layout.shift_of_image
+    out = np.asarray(state.gnss_shift_m)[u]
+    if layout.gnss_drift:
+        dt = np.asarray(block.images.time_s, dtype=float) - layout.shift_times_s[u]
+        out = out + dt[:, None] * np.asarray(state.gnss_drift_m_per_s)[u]
+    return out
+
+
 def gnss_residuals(block, layout, state) -> np.ndarray:
     """(N, 3) adjusted minus measured GNSS/INS reference point (local ENU, m), strip shift included."""
     imgs, K, B_cv = _per_image_mount(block, state)
+    gnss_offsets = gnss_offset_of_images(block, layout, state)
     out = np.empty((layout.n_images, 3))
     for i in range(layout.n_images):
         c = int(imgs.camera[i])
         p = reference_point(state.R_c2l[i] @ F_CV_PHOTO, state.C_l[i], B_cv[c], K, state.lever_arm_m[c])
-        shift = state.gnss_shift_m[layout.strip_of_image[i]] if layout.gnss_shift else 0.0
-        out[i] = p + shift - imgs.position_l[i]
+        out[i] = p + gnss_offsets[i] - imgs.position_l[i]
     return out
 
 

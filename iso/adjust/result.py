@@ -83,6 +83,48 @@ class BiasEstimate:
 
 
 @dataclass(frozen=True)
+class GnssShiftEstimate:
+    """The GNSS shifts: ``mode`` 'block' or 'strip', per unit its name, reference time ``t0_s`` (mean exposure
+    time), offset (local ENU, m) with covariance (m²), and with a drift the drift (m/s) with covariance; the GNSS
+    measured ``p~ = p + offset + drift (t - t0)``."""
+
+    mode: str
+    names: np.ndarray
+    t0_s: np.ndarray
+    offset_m: np.ndarray
+    cov_m2: np.ndarray
+    drift_m_per_s: np.ndarray | None = None
+    drift_cov: np.ndarray | None = None
+
+    @property
+    def sigma_m(self) -> np.ndarray:
+        return np.sqrt(np.einsum("uii->ui", self.cov_m2))
+
+    @property
+    def sigma_drift_m_per_s(self) -> np.ndarray | None:
+        return None if self.drift_cov is None else np.sqrt(np.einsum("uii->ui", self.drift_cov))
+
+    def scaled(self, factor: float) -> "GnssShiftEstimate":
+        """The same with every covariance multiplied by ``factor``."""
+        return replace(self, cov_m2=self.cov_m2 * factor,
+                       drift_cov=None if self.drift_cov is None else self.drift_cov * factor)
+
+    def as_dict(self) -> dict:
+        """The record of calibration.json (``gnss_shift``): mode and, per unit, t0, offset and drift with σ."""
+        units = {}
+        for u, name in enumerate(self.names.tolist()):
+            rec = {"t0_s": float(self.t0_s[u]), "offset_m": self.offset_m[u].tolist(),
+                   "sigma_m": self.sigma_m[u].tolist(), "cov_m2": self.cov_m2[u].tolist()}
+            if self.drift_m_per_s is not None:
+                rec.update(drift_m_per_s=self.drift_m_per_s[u].tolist(),
+                           sigma_drift_m_per_s=self.sigma_drift_m_per_s[u].tolist(),
+                           drift_cov=self.drift_cov[u].tolist())
+            units[str(name)] = rec
+        return {"mode": self.mode, "frame": "local ENU (east, north, up) at the project origin",
+                "model": "GNSS measured = true + offset + drift (t - t0)", "units": units}
+
+
+@dataclass(frozen=True)
 class AdjustmentResult:
     """Everything an ISO adjustment gives (see the module docstring for units).
 
@@ -121,6 +163,12 @@ class AdjustmentResult:
     pose_cov: np.ndarray | None = None
     options: object = None
     extra: dict = field(default_factory=dict)
+    #: The GNSS shifts (block or per strip, with drifts) with their covariances, or None.
+    gnss_shifts: GnssShiftEstimate | None = None
+    #: What a person should know that is no failure (e.g. GNSS heights against the GCPs), one sentence each.
+    warnings: tuple = ()
+    #: The data start (:class:`iso.adjust.start.DataStart` summary as a dict), or None with ``start='prior'``.
+    start: dict | None = None
 
     @property
     def n_images(self) -> int:
@@ -179,8 +227,10 @@ class AdjustmentResult:
                                lever_arm_cov_m2=scaled(m.lever_arm_cov_m2),
                                intrinsics_cov_px2=scaled(m.intrinsics_cov_px2)) for m in self.mounts)
         bias = None if self.bias is None else replace(self.bias, cov_deg2=scaled(self.bias.cov_deg2))
+        shifts = None if self.gnss_shifts is None else self.gnss_shifts.scaled(s2)
         return replace(self, mounts=mounts, bias=bias, gnss_shift_cov_m2=scaled(self.gnss_shift_cov_m2),
-                       pose_cov=scaled(self.pose_cov), extra={**self.extra, "a_posteriori": True})
+                       gnss_shifts=shifts, pose_cov=scaled(self.pose_cov),
+                       extra={**self.extra, "a_posteriori": True})
 
     def to_calibration(self, camera: str | None = None):
         """The :class:`iso.project.results.Calibration` of ``camera``: the calibration.json of this adjustment."""
@@ -211,8 +261,14 @@ class AdjustmentResult:
         if self.bias is not None:
             extra["bias_states"] = {"time_s": self.bias.times_s.tolist(), "bias_deg": self.bias.bias_deg.tolist(),
                                     "sigma_deg": self.bias.sigma_deg.tolist()}
-        if self.gnss_shift_m is not None:
-            extra["gnss_shift_m"] = {str(s): v.tolist() for s, v in zip(self.strip_names, self.gnss_shift_m)}
+        if self.gnss_shifts is not None:
+            extra["gnss_shift"] = self.gnss_shifts.as_dict()
+            extra["gnss_shift_m"] = {str(s): v.tolist() for s, v in zip(self.gnss_shifts.names,
+                                                                        self.gnss_shifts.offset_m)}
+        if self.warnings:
+            extra["warnings"] = list(self.warnings)
+        if self.start is not None:
+            extra["start"] = self.start
         return Calibration(method=self.method, boresight_deg=m.boresight_deg, boresight_cov_deg2=m.boresight_cov_deg2,
                            lever_arm_m=m.lever_arm_m, lever_arm_cov_m2=m.lever_arm_cov_m2, sigma0=self.sigma0,
                            n_images=m.n_images, converged=self.converged, extra=extra)

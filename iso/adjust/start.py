@@ -90,6 +90,16 @@ class DataStart:
     misfit_arcsec: tuple
     gnss_offset: GnssOffsetEstimate | None
 
+    def as_dict(self) -> dict:
+        """A JSON-able record (calibration.json ``start``)."""
+        out = {"method": "data", "rounds": self.rounds, "ray_misfit_arcsec": list(self.misfit_arcsec),
+               "boresight_deg_from_images": {k: v.tolist() for k, v in self.boresight_deg.items()}}
+        if self.gnss_offset is not None:
+            out["gnss_minus_gcps_m"] = self.gnss_offset.offset_m.tolist()
+            out["gnss_minus_gcps_sigma_m"] = self.gnss_offset.sigma_m.tolist()
+            out["gnss_minus_gcps_n"] = self.gnss_offset.n_gcps
+        return out
+
     def summary(self) -> str:
         parts = [f"data start: {self.rounds} rounds of intersection and resection, ray misfit "
                  f"{self.misfit_arcsec[0]:.0f}\" -> {self.misfit_arcsec[1]:.1f}\" (median)"]

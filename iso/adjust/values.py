@@ -19,8 +19,8 @@ import numpy as np
 
 from iso.camera import Camera, photo_from_pose3
 from iso.errors import InputError
-from iso.keys import (bias_key, boresight_key, calibration_key, gnss_shift_key, insert_value, keys_of,
-                      lever_arm_key)
+from iso.keys import (bias_key, boresight_key, calibration_key, gnss_drift_key, gnss_shift_key, insert_value,
+                      keys_of, lever_arm_key)
 from iso.rotations import F_CV_PHOTO, check_rotation
 
 
@@ -34,8 +34,9 @@ class BlockState:
     boresight: np.ndarray      # (n_cameras, 3, 3), photogrammetric camera axes
     lever_arm_m: np.ndarray    # (n_cameras, 3), body axes
     bias_rad: np.ndarray       # (K, 3), body axes
-    gnss_shift_m: np.ndarray   # (S, 3), local ENU
+    gnss_shift_m: np.ndarray   # (U, 3), local ENU, per GNSS shift unit (the block, or a strip)
     cameras: tuple[Camera, ...]
+    gnss_drift_m_per_s: np.ndarray | None = None  # (U, 3), local ENU, m/s
 
     def with_(self, **changes) -> "BlockState":
         return replace(self, **changes)
@@ -87,9 +88,10 @@ def values_from_state(layout, state: BlockState):
             insert_value(values, calibration_key(c), cal3ds2_from_camera(state.cameras[c]))
     for k in range(layout.n_bias):
         insert_value(values, bias_key(k), state.bias_rad[k])
-    if layout.gnss_shift:
-        for s in range(len(layout.strip_names)):
-            insert_value(values, gnss_shift_key(s), state.gnss_shift_m[s])
+    for u in range(layout.n_shift):
+        insert_value(values, gnss_shift_key(u), state.gnss_shift_m[u])
+        if layout.gnss_drift:
+            insert_value(values, gnss_drift_key(u), state.gnss_drift_m_per_s[u])
     return values
 
 
@@ -111,6 +113,10 @@ def state_from_values(layout, values, template: BlockState) -> BlockState:
             cameras[c] = camera_from_cal3ds2(template.cameras[c], values.atCal3DS2(calibration_key(c)))
     bias = np.array([values.atVector(bias_key(k)) for k in range(layout.n_bias)], dtype=float).reshape(-1, 3)
     shift = np.array(template.gnss_shift_m, dtype=float)
-    if layout.gnss_shift:
-        shift = np.array([values.atPoint3(gnss_shift_key(s)) for s in range(len(layout.strip_names))], dtype=float)
-    return BlockState(np.array(R), np.array(C), X, boresight, lever, bias, shift.reshape(-1, 3), tuple(cameras))
+    drift = template.gnss_drift_m_per_s
+    if layout.n_shift:
+        shift = np.array([values.atPoint3(gnss_shift_key(u)) for u in range(layout.n_shift)], dtype=float)
+        if layout.gnss_drift:
+            drift = np.array([values.atPoint3(gnss_drift_key(u)) for u in range(layout.n_shift)], dtype=float)
+    return BlockState(np.array(R), np.array(C), X, boresight, lever, bias, shift.reshape(-1, 3), tuple(cameras),
+                      drift)

@@ -6,11 +6,12 @@ import pytest
 
 from iso.errors import InputError
 from iso.keys import (KEY_FAMILIES, bias_key, boresight_key, calibration_key, check_graph_keys, describe_key,
-                      gnss_shift_key, insert_value, key_index, keys_of, lever_arm_key, parse_key, point_key, pose_key)
+                      gnss_drift_key, gnss_shift_key, insert_value, key_index, keys_of, lever_arm_key, parse_key,
+                      point_key, pose_key)
 
 MAKERS = {
     "pose": pose_key, "boresight": boresight_key, "lever_arm": lever_arm_key, "bias": bias_key,
-    "gnss_shift": gnss_shift_key, "point": point_key, "calibration": calibration_key,
+    "gnss_shift": gnss_shift_key, "gnss_drift": gnss_drift_key, "point": point_key, "calibration": calibration_key,
 }
 
 
