@@ -219,3 +219,101 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
         return p + shift - p_meas
 
     return gtsam.CustomFactor(model, keys, error)
+
+
+# ------------------------------------------------------------------------------------------------------- rigs
+#: σ of the rig constraint: how rigidly the cameras of one exposure share the body's attitude (rad) and the GNSS/INS
+#: reference point (m). Far below any INS or image precision (the INS of a navigation-grade system: 5e-5 rad), so
+#: the constraint is rigid for the estimates, yet leaves the normal equations well conditioned.
+RIG_SIGMA_RAD = 1e-6
+RIG_SIGMA_M = 1e-4
+
+
+def rig_error(R_r, C_r, B_r, K_r, l_r, R_j, C_j, B_j, K_j, l_j, jacobians: bool = False):
+    """Disagreement of two images of one exposure on the body they hang from -> 6-vector ``(e_rot, e_pos)``.
+
+    Each image i (CV pose rotation ``R_i``, centre ``C_i``, its camera's boresight ``B_i`` and CV mount ``K_i``, lever
+    arm ``l_i``) implies the body attitude ``A_i = R_i B_i^T K_i^T`` and the GNSS/INS reference point ``p_i = C_i -
+    A_i l_i``. Error: ``e_rot = Log(A_r^T A_j)`` (body axes, rad) and ``e_pos = p_r - p_j`` (local, m); zero for a
+    rigid rig. With ``jacobians``: ``(e, {name: H})`` for pose_r (6, as (w, v)), pose_j, boresight_r, boresight_j,
+    lever_r, lever_j (rows 6). Derivation: ``R_i Exp(w) = ...`` moves ``A_i`` to ``A_i Exp(K_i B_i w)``;
+    ``B_i Exp(beta)`` moves it to ``A_i Exp(-K_i B_i beta)``; ``E = A_r^T A_j``, ``J = Jr^-1(e)``:
+    ``de/dw_r = -J E^T K_r B_r``, ``de/dw_j = J K_j B_j``, and minus those for the boresights; ``dp_i/dw = A_i [l_i]x
+    K_i B_i``, ``dp_i/dv = R_i``, ``dp_i/dbeta = -A_i [l_i]x K_i B_i``, ``dp_i/dl = -A_i``.
+    """
+    import gtsam
+
+    A_r = R_r @ B_r.T @ K_r.T
+    A_j = R_j @ B_j.T @ K_j.T
+    E = A_r.T @ A_j
+    e_rot = gtsam.Rot3.Logmap(gtsam.Rot3(E))
+    e_pos = (C_r - A_r @ l_r) - (C_j - A_j @ l_j)
+    e = np.concatenate([e_rot, e_pos])
+    if not jacobians:
+        return e
+    J = gtsam.Rot3.LogmapDerivative(e_rot)
+    KB_r, KB_j = K_r @ B_r, K_j @ B_j
+    rot_r = -J @ E.T @ KB_r
+    rot_j = J @ KB_j
+    pos_r = A_r @ skew(l_r) @ KB_r
+    pos_j = A_j @ skew(l_j) @ KB_j
+    z = np.zeros((3, 3))
+    H = {
+        "pose_r": np.block([[rot_r, z], [pos_r, R_r]]),
+        "pose_j": np.block([[rot_j, z], [-pos_j, -R_j]]),
+        "boresight_r": np.vstack([-rot_r, -pos_r]),
+        "boresight_j": np.vstack([-rot_j, pos_j]),
+        "lever_r": np.vstack([z, -A_r]),
+        "lever_j": np.vstack([z, A_j]),
+    }
+    return e, H
+
+
+def rig_factor(image_ref: int, camera_ref: int, image: int, camera: int, R_c2b_ref, R_c2b, *,
+               fixed_boresight_ref_cv=None, fixed_boresight_cv=None, lever_arm_ref_m=None, lever_arm_m=None,
+               checked: bool = False):
+    """Rig constraint between image ``image`` (camera ``camera``) and the reference image ``image_ref`` (camera
+    ``camera_ref``) of the same exposure -> ``gtsam.CustomFactor`` with the error of :func:`rig_error` and σ
+    :data:`RIG_SIGMA_RAD` / :data:`RIG_SIGMA_M`.
+
+    Keys: both poses; each camera's boresight unless its ``fixed_boresight_*_cv`` is given; each camera's lever arm
+    unless its ``lever_arm_*_m`` (fixed, body axes) is given. The exposure's one GNSS/INS record enters once, through
+    the reference image's INS and GNSS factors; this factor ties the exposure's other images to that body.
+    """
+    import gtsam
+
+    if camera == camera_ref:
+        raise InputError(f"images {image_ref} and {image} of one exposure are from the same camera {camera}")
+    K_r, K_j = mount_cv(R_c2b_ref, checked), mount_cv(R_c2b, checked)
+    B_fr = _fixed_boresight(fixed_boresight_ref_cv, checked)
+    B_fj = _fixed_boresight(fixed_boresight_cv, checked)
+    l_fr = None if lever_arm_ref_m is None else np.asarray(lever_arm_ref_m, dtype=float).reshape(3)
+    l_fj = None if lever_arm_m is None else np.asarray(lever_arm_m, dtype=float).reshape(3)
+    keys = [pose_key(image_ref), pose_key(image)]
+    slot = {}
+    for name, fixed, key in (("boresight_r", B_fr, boresight_key(camera_ref)), ("boresight_j", B_fj,
+                             boresight_key(camera)), ("lever_r", l_fr, lever_arm_key(camera_ref)),
+                             ("lever_j", l_fj, lever_arm_key(camera))):
+        if fixed is None:
+            slot[name] = len(keys)
+            keys.append(key)
+    model = diagonal_noise(np.array([RIG_SIGMA_RAD] * 3 + [RIG_SIGMA_M] * 3))
+
+    def error(this, values, H):
+        ks = this.keys()
+        pr, pj = values.atPose3(ks[0]), values.atPose3(ks[1])
+        B_r = values.atRot3(ks[slot["boresight_r"]]).matrix() if "boresight_r" in slot else B_fr
+        B_j = values.atRot3(ks[slot["boresight_j"]]).matrix() if "boresight_j" in slot else B_fj
+        l_r = values.atPoint3(ks[slot["lever_r"]]) if "lever_r" in slot else l_fr
+        l_j = values.atPoint3(ks[slot["lever_j"]]) if "lever_j" in slot else l_fj
+        args = (pr.rotation().matrix(), pr.translation(), B_r, K_r, l_r, pj.rotation().matrix(), pj.translation(),
+                B_j, K_j, l_j)
+        if H is None:
+            return rig_error(*args)
+        e, jac = rig_error(*args, jacobians=True)
+        H[0], H[1] = jac["pose_r"], jac["pose_j"]
+        for name, index in slot.items():
+            H[index] = jac[name]
+        return e
+
+    return gtsam.CustomFactor(model, keys, error)

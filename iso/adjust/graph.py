@@ -16,14 +16,14 @@ import numpy as np
 from iso.errors import InputError
 from iso.factors import (bias_prior, bias_random_walk, covariance_noise, diagonal_noise, gcp_prior, gnss_drift_prior,
                          gnss_shift_prior, projection_factors)
-from iso.factors_ins import gnss_position_factor, imu_attitude_factor
+from iso.factors_ins import gnss_position_factor, imu_attitude_factor, rig_factor
 from iso.keys import boresight_key, calibration_key, lever_arm_key
 from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation, log_so3, rot_from_angles_deg
-from iso.adjust.layout import P_PAPER_TO_CV
+from iso.adjust.layout import P_PAPER_TO_CV, mounts_c2b
 from iso.adjust.values import cal3ds2_from_camera, uses_ideal_pixels
 
 #: Kinds of factor in the order they are added (the keys of :class:`FactorSpans`).
-FACTOR_KINDS = ("projection_gcp", "projection_tie", "attitude", "gnss", "gcp_prior", "boresight_prior",
+FACTOR_KINDS = ("projection_gcp", "projection_tie", "attitude", "gnss", "rig", "gcp_prior", "boresight_prior",
                 "lever_arm_prior", "bias_prior", "bias_walk", "gnss_shift_prior", "gnss_drift_prior",
                 "calibration_prior")
 #: Intrinsics held by self-calibration, as σ of a prior: skew (px), k1, k2, p1, p2 (unitless), and fy - fx (px).
@@ -63,7 +63,8 @@ def attitude_cov_body(block, layout) -> np.ndarray:
     Jacobian of the convention at the image's angles (central differences), mapped by M for camera conventions.
     """
     imgs, cfg = block.images, block.config
-    convention, M = cfg.gnss_ins.attitude, cfg.mount.R_c2b
+    convention = cfg.gnss_ins.attitude
+    M = mounts_c2b(cfg)[np.asarray(imgs.camera)]  # (N, 3, 3): each image's camera's nominal mount
     s2 = np.radians(imgs.sigma_attitude_deg) ** 2
     if layout.attitude_noise == "axes":
         J = np.broadcast_to(np.eye(3)[:, _AXIS_OF_COLUMN[convention]], (len(s2), 3, 3))
@@ -82,22 +83,41 @@ def attitude_cov_body(block, layout) -> np.ndarray:
 
 
 def attitude_factors(block, layout) -> list:
-    """One INS attitude factor per image on (pose, boresight, bias state of the image)."""
-    imgs, M = block.images, _checked_mount(block)
+    """One INS attitude factor per exposure, on its reference image: (pose, boresight, bias state); a rig's other
+    images are tied to that body by :func:`rig_factors` (one GNSS/INS record counts once)."""
+    imgs, M = block.images, _checked_mounts(block)
     R_b2l = check_rotation(imgs.R_b2l, "images R_b2l")  # once for the block, not per factor
     fixed = _fixed_boresights(layout)
     cov = attitude_cov_body(block, layout)
     out = []
-    for i in range(layout.n_images):
+    for i in np.flatnonzero(layout.is_reference).tolist():
         c = int(imgs.camera[i])
         bias = None if layout.bias_of_image is None else int(layout.bias_of_image[i])
-        out.append(imu_attitude_factor(i, c, R_b2l[i], M, bias=bias, fixed_boresight_cv=fixed[c],
+        out.append(imu_attitude_factor(i, c, R_b2l[i], M[c], bias=bias, fixed_boresight_cv=fixed[c],
                                        cov_body_rad2=cov[i], checked=True))
     return out
 
 
-def _checked_mount(block) -> np.ndarray:
-    return check_rotation(block.config.mount.R_c2b, "mount R_c2b")
+def _checked_mounts(block) -> np.ndarray:
+    """(n_cameras, 3, 3) each camera's nominal mount, validated once."""
+    return check_rotation(mounts_c2b(block.config), "mount R_c2b")
+
+
+def rig_factors(block, layout) -> list:
+    """Per rig image that is not its exposure's reference, the rig constraint to the reference image
+    (:func:`iso.factors_ins.rig_factor`): the same body attitude and GNSS/INS reference point, through each
+    camera's own mount, boresight and lever arm."""
+    imgs, M = block.images, _checked_mounts(block)
+    fixed = _fixed_boresights(layout)
+    out = []
+    for j in np.flatnonzero(~layout.is_reference).tolist():
+        r = int(layout.reference_row[j])
+        cr, cj = int(imgs.camera[r]), int(imgs.camera[j])
+        lever = {c: None if layout.estimates_lever_arm(c) else layout.mounts[c].lever_arm_m for c in (cr, cj)}
+        out.append(rig_factor(r, cr, j, cj, M[cr], M[cj], fixed_boresight_ref_cv=fixed[cr],
+                              fixed_boresight_cv=fixed[cj], lever_arm_ref_m=lever[cr], lever_arm_m=lever[cj],
+                              checked=True))
+    return out
 
 
 def _fixed_boresights(layout) -> dict:
@@ -110,17 +130,18 @@ def _fixed_boresights(layout) -> dict:
 
 
 def gnss_factors(block, layout) -> list:
-    """One GNSS position factor per image; lever arm in body axes, unknown or fixed; optional strip shift."""
-    imgs, M = block.images, _checked_mount(block)
+    """One GNSS position factor per exposure (on its reference image); lever arm in body axes, unknown or fixed;
+    optional GNSS shift (block or strip) and drift."""
+    imgs, M = block.images, _checked_mounts(block)
     fixed = _fixed_boresights(layout)
     unit = layout.shift_of_image
     dt = None if unit is None else np.asarray(imgs.time_s, dtype=float) - layout.shift_times_s[unit]
     out = []
-    for i in range(layout.n_images):
+    for i in np.flatnonzero(layout.is_reference).tolist():
         c = int(imgs.camera[i])
         fixed_lever = None if layout.estimates_lever_arm(c) else layout.mounts[c].lever_arm_m
         out.append(gnss_position_factor(
-            i, c, imgs.position_l[i], imgs.sigma_position_m[i], M, lever_arm_m=fixed_lever,
+            i, c, imgs.position_l[i], imgs.sigma_position_m[i], M[c], lever_arm_m=fixed_lever,
             fixed_boresight_cv=fixed[c], shift_strip=None if unit is None else int(unit[i]),
             drift_dt_s=float(dt[i]) if layout.gnss_drift else None, checked=True))
     return out
@@ -270,6 +291,7 @@ def build_graph(block, layout):
     bias_p, bias_w = bias_factors(block, layout)
     parts = {"projection_gcp": proj["projection_gcp"], "projection_tie": proj["projection_tie"],
              "attitude": attitude_factors(block, layout), "gnss": gnss_factors(block, layout),
+             "rig": rig_factors(block, layout),
              "gcp_prior": gcp_priors(block, layout), "boresight_prior": boresight_priors(layout),
              "lever_arm_prior": lever_arm_priors(layout), "bias_prior": bias_p, "bias_walk": bias_w,
              "gnss_shift_prior": gnss_shift_priors(layout), "gnss_drift_prior": gnss_drift_priors(layout),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from iso.adjust.layout import mounts_c2b
 from iso.adjust.values import BlockState
 from iso.rotations import boresight_from_paper_deg
 
@@ -23,13 +24,13 @@ MIN_RAY_ANGLE_DEG = 0.5
 
 def initial_poses(block, layout) -> tuple[np.ndarray, np.ndarray]:
     """(R_c2l (N, 3, 3), C_l (N, 3)) from the INS attitude, the GNSS position and the a priori mount."""
-    imgs, M = block.images, block.config.mount.R_c2b
+    imgs, M = block.images, mounts_c2b(block.config)
     n_cam = len(block.config.cameras)
     B0 = np.stack([boresight_from_paper_deg(*layout.mounts[c].boresight_deg) if c in layout.mounts else np.eye(3)
                    for c in range(n_cam)])
     lever0 = np.stack([layout.mounts[c].lever_arm_m if c in layout.mounts else np.zeros(3) for c in range(n_cam)])
     cam = imgs.camera
-    R_c2l = imgs.R_b2l @ M @ B0[cam]
+    R_c2l = imgs.R_b2l @ M[cam] @ B0[cam]
     C_l = imgs.position_l + np.einsum("nij,nj->ni", imgs.R_b2l, lever0[cam])
     return R_c2l, C_l
 

@@ -60,12 +60,21 @@ class Layout:
     shift_of_image: np.ndarray | None = None  # (N,) GNSS shift unit of each image
     shift_names: np.ndarray | None = None     # (U,) 'block', or the strips' names
     shift_times_s: np.ndarray | None = None   # (U,) t0 of each unit: the mean of its exposure times
+    reference_row: np.ndarray | None = None   # (N,) the row whose GNSS/INS record an image's exposure uses
     gnss_drift: bool = False
     gnss_drift_sigma_m_per_s: float = 0.0
 
     @property
     def n_points(self) -> int:
         return len(self.point_ids)
+
+    @property
+    def is_reference(self) -> np.ndarray:
+        """(N,) True for the image that carries its exposure's GNSS and INS factors (every image of a one-camera
+        block; one per exposure of a rig)."""
+        if self.reference_row is None:
+            return np.ones(self.n_images, dtype=bool)
+        return self.reference_row == np.arange(self.n_images)
 
     @property
     def n_shift(self) -> int:
@@ -85,6 +94,18 @@ class Layout:
 
     def estimates_lever_arm(self, camera: int) -> bool:
         return self.mounts[camera].lever_arm_cov_m2 is not None
+
+
+def mount_of(config, camera: int):
+    """The nominal mount record of ``camera`` (:meth:`iso.block.ProjectConfig.mount_of`; the project's ``[mount]``
+    for a configuration without per-camera mounts)."""
+    getter = getattr(config, "mount_of", None)
+    return getter(camera) if getter is not None else config.mount
+
+
+def mounts_c2b(config) -> np.ndarray:
+    """(n_cameras, 3, 3) the nominal mount ``R_c^b`` of every camera."""
+    return np.stack([mount_of(config, c).R_c2b for c in range(len(config.cameras))])
 
 
 def _strips(block) -> tuple[np.ndarray, np.ndarray]:
@@ -127,6 +148,14 @@ def _shift_units(block, mode: str | None, strip_names, strip_of_image):
     return unit, names, times
 
 
+def _reference_rows(images) -> np.ndarray:
+    """(N,) each image's exposure's reference row (:attr:`iso.block.Images.exposure_rows`): itself without rigs."""
+    exposure = getattr(images, "exposure", None)
+    if exposure is None:
+        return np.arange(len(images), dtype=np.int64)
+    return np.asarray(images.exposure_rows)[np.asarray(exposure)]
+
+
 def _points(block):
     """Observations that enter and the ground points they measure; excluded items with reasons (vectorised:
     point ids are coded once by ``np.unique``)."""
@@ -155,10 +184,9 @@ def _points(block):
     return ids, gcp_row, rows, inverse.reshape(-1).astype(np.int64), excluded
 
 
-def _mount_priors(block, cameras, calibration, estimate_lever_arm: bool) -> dict[int, MountPrior]:
+def _mount_priors(block, cameras, calibration, options) -> dict[int, MountPrior]:
     from iso.project.results import Calibration
 
-    mount = block.config.mount
     names = [c.name for c in block.config.cameras]
     if calibration is None:
         by_camera = {}
@@ -173,6 +201,8 @@ def _mount_priors(block, cameras, calibration, estimate_lever_arm: bool) -> dict
     out = {}
     for c in cameras:
         cal = by_camera.get(c)
+        mount = mount_of(block.config, c)
+        estimate_lever_arm = options.estimate_lever_arm(block, c)
         if cal is None:
             b_cov = None if mount.boresight_sigma_deg == 0 else np.eye(3) * mount.boresight_sigma_deg ** 2
             l_cov = np.eye(3) * mount.lever_arm_sigma_m ** 2 if estimate_lever_arm else None
@@ -213,7 +243,7 @@ def make_layout(block, options, calibration=None, drop_points=()) -> Layout:
         rows, inverse = rows[keep_obs], new_index[inverse[keep_obs]]
         excluded["tie_points_dropped"] = sorted(drop)
     cameras = tuple(int(c) for c in np.unique(block.images.camera))
-    mounts = _mount_priors(block, cameras, calibration, options.estimate_lever_arm(block))
+    mounts = _mount_priors(block, cameras, calibration, options)
     shift_of_image, shift_names, shift_times = _shift_units(block, options.gnss_shift, strip_names, strip_of_image)
     if options.gnss_shift == "block" and not np.any(gcp_row >= 0):
         raise InputError("a block GNSS shift (gnss_shift 'block') needs GCPs measured in the images: only ground "
@@ -227,4 +257,5 @@ def make_layout(block, options, calibration=None, drop_points=()) -> Layout:
         calibration_sigma_px=float(options.calibration_sigma_px), attitude_noise=options.attitude_noise,
         robust=options.robust, robust_threshold_px=float(options.robust_threshold_px), mounts=mounts,
         excluded=excluded, shift_of_image=shift_of_image, shift_names=shift_names, shift_times_s=shift_times,
+        reference_row=_reference_rows(block.images),
         gnss_drift=bool(options.gnss_drift), gnss_drift_sigma_m_per_s=float(options.gnss_drift_sigma_m_per_s))

@@ -132,9 +132,10 @@ class AdjustOptions:
         """The bias model in force for ``block``: this option, else the project's."""
         return self.bias if self.bias is not None else block.config.gnss_ins.attitude_bias
 
-    def estimate_lever_arm(self, block) -> bool:
-        """Whether the lever arm is an unknown (InputError for 'estimate' with a zero prior σ)."""
-        sigma = block.config.mount.lever_arm_sigma_m
+    def estimate_lever_arm(self, block, camera: int = 0) -> bool:
+        """Whether the lever arm of ``camera`` is an unknown (InputError for 'estimate' with a zero prior σ)."""
+        mount_of = getattr(block.config, "mount_of", None)
+        sigma = (mount_of(camera) if mount_of is not None else block.config.mount).lever_arm_sigma_m
         if self.lever_arm == "estimate" and sigma <= 0:
             raise InputError("lever_arm 'estimate' needs mount.lever_arm_sigma_m > 0 (its prior σ)",
                              column="lever_arm")

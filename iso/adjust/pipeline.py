@@ -13,7 +13,7 @@ import numpy as np
 
 from iso.adjust.graph import FACTOR_KINDS, build_graph
 from iso.adjust.init import initial_state, undetermined_points
-from iso.adjust.layout import make_layout
+from iso.adjust.layout import make_layout, mount_of
 from iso.adjust.marginals import (correlation, joint_covariance, key_dims, paper_jacobian_deg, pose_covariance_photo,
                                   recover_covariances, shared_keys)
 from iso.adjust.options import AdjustOptions
@@ -23,8 +23,8 @@ from iso.adjust.solve import solve
 from iso.adjust.start import data_start
 from iso.adjust.values import state_from_values, values_from_state
 from iso.errors import InputError
-from iso.keys import (bias_key, boresight_key, calibration_key, gnss_drift_key, gnss_shift_key, lever_arm_key, parse_key,
-                      pose_key)
+from iso.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
+                      lever_arm_key, parse_key, pose_key)
 from iso.rotations import F_CV_PHOTO, paper_deg_from_boresight
 
 #: Intrinsics reported with self-calibration: (fx, u0, v0) in the Cal3DS2 tangent (fx, fy, s, u0, v0, k1..p2).
@@ -129,6 +129,34 @@ def _recover(layout, solution, options, boresight0):
     return cov, cross, cov_extra
 
 
+#: How many of the largest residuals a failure names.
+N_LARGEST = 5
+
+
+def largest_residuals(graph, spans, values, block, layout, n: int = N_LARGEST) -> str:
+    """The ``n`` factors with the largest normalised residual at ``values``, in words (kind, what they measure,
+    sqrt(chi2) of the factor): what a failed solve's message adds (a blunder, a mislabelled point, a wrong σ)."""
+    names = {"pose": block.images.ids.tolist(), "point": layout.point_ids.tolist(),
+             "camera": [c.name for c in block.config.cameras]}
+    rows = []
+    for kind in FACTOR_KINDS:
+        for i in spans.indices(kind):
+            rows.append((2.0 * graph.at(i).error(values), kind, i))
+    rows.sort(reverse=True)
+    parts = []
+    for chi2, kind, i in rows[:n]:
+        what = ", ".join(describe_key(int(k), _names_by_family(names)) for k in graph.at(i).keys())
+        parts.append(f"{kind} on {what}: {np.sqrt(chi2):.3g} sigma")
+    total = sum(r[0] for r in rows)
+    share = sum(r[0] for r in rows[:n]) / total if total > 0 else 0.0
+    return f"the largest residuals ({100 * share:.0f}% of chi2): " + "; ".join(parts)
+
+
+def _names_by_family(names: dict) -> dict:
+    return {"pose": names["pose"], "point": names["point"], "boresight": names["camera"],
+            "lever_arm": names["camera"], "calibration": names["camera"]}
+
+
 def _with_start_shift(state, layout, offset):
     """The data start moved into the GCPs' datum when GNSS shifts are estimated: each unit's shift starts at the
     block offset the data start measured (GNSS minus GCPs), the cameras and tie points move by minus that offset
@@ -207,7 +235,8 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     # projection factors hold a pose and a point by construction: only the others are checked one by one
     solution = solve(graph, values, keys, options, dof, check_factors=[
         i for kind in FACTOR_KINDS if not kind.startswith("projection") for i in spans.indices(kind)],
-        gaussian=layout.robust is None, robust=layout.robust is not None)
+        gaussian=layout.robust is None, robust=layout.robust is not None,
+        explain=lambda v: largest_residuals(graph, spans, v, block, layout))
     clock.lap("solve")
     state = state_from_values(layout, solution.values, state0)
     clock.lap("state")
@@ -266,7 +295,8 @@ def calibrate_iso(block, options: AdjustOptions | None = None) -> AdjustmentResu
     The project's mount is the prior (``mount.boresight_sigma_deg`` must be > 0: the boresight is the unknown).
     Returns the :class:`AdjustmentResult`; ``result.to_calibration()`` is its calibration.json.
     """
-    if block.config.mount.boresight_sigma_deg <= 0:
+    cams = sorted(set(np.asarray(block.images.camera).tolist()))
+    if all(mount_of(block.config, c).boresight_sigma_deg <= 0 for c in cams):
         raise InputError("a boresight calibration needs mount.boresight_sigma_deg > 0 (the boresight is the "
                          "unknown)", column="mount.boresight_sigma_deg")
     return adjust_block(block, None, options)

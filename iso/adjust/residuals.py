@@ -15,12 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.adjust.graph import FACTOR_KINDS, attitude_cov_body
-from iso.factors_ins import attitude_error, mount_cv, reference_point
+from iso.adjust.layout import mounts_c2b
+from iso.factors_ins import RIG_SIGMA_M, RIG_SIGMA_RAD, attitude_error, mount_cv, reference_point, rig_error
 from iso.rotations import F_CV_PHOTO
 
 #: Rows per factor of each kind (per camera the calibration prior has 9 rows and the fy = fx factor one: 5 each).
 _ROWS = {"projection_gcp": 2, "projection_tie": 2, "attitude": 3, "gnss": 3, "gcp_prior": 3, "boresight_prior": 3,
-         "lever_arm_prior": 3, "bias_prior": 3, "bias_walk": 3, "gnss_shift_prior": 3, "gnss_drift_prior": 3,
+         "rig": 6, "lever_arm_prior": 3, "bias_prior": 3, "bias_walk": 3, "gnss_shift_prior": 3, "gnss_drift_prior": 3,
          "calibration_prior": 5}
 
 
@@ -72,19 +73,37 @@ def projection_residuals(block, layout, state) -> np.ndarray:
     return out
 
 
-def _per_image_mount(block, state):
-    """The images, the CV-axes mount K and each camera's boresight in CV axes (``F B F``), computed once."""
+def _per_camera_mount(block, state):
+    """The images, each camera's CV-axes mount K and boresight in CV axes (``F B F``), computed once."""
     B_cv = F_CV_PHOTO @ np.asarray(state.boresight) @ F_CV_PHOTO  # (n_cameras, 3, 3)
-    return block.images, mount_cv(block.config.mount.R_c2b), B_cv
+    K = np.stack([mount_cv(M) for M in mounts_c2b(block.config)])
+    return block.images, K, B_cv
 
 
 def attitude_residuals(block, layout, state) -> np.ndarray:
-    """(N, 3) INS attitude error ``Log(R^^T R~)`` in body axes, rad, at the adjusted values."""
-    imgs, K, B_cv = _per_image_mount(block, state)
-    out = np.empty((layout.n_images, 3))
-    for i in range(layout.n_images):
+    """(E, 3) INS attitude error ``Log(R^^T R~)`` in body axes, rad, at the adjusted values: one per exposure, at
+    its reference image (``layout.is_reference``; every image without rigs)."""
+    imgs, K, B_cv = _per_camera_mount(block, state)
+    rows = np.flatnonzero(layout.is_reference)
+    out = np.empty((len(rows), 3))
+    for n, i in enumerate(rows.tolist()):
+        c = imgs.camera[i]
         g = None if layout.bias_of_image is None else state.bias_rad[layout.bias_of_image[i]]
-        out[i] = attitude_error(state.R_c2l[i] @ F_CV_PHOTO, B_cv[imgs.camera[i]], K, g, imgs.R_b2l[i])
+        out[n] = attitude_error(state.R_c2l[i] @ F_CV_PHOTO, B_cv[c], K[c], g, imgs.R_b2l[i])
+    return out
+
+
+def rig_residuals(block, layout, state) -> np.ndarray:
+    """(R, 6) per rig image that is not its exposure's reference: the disagreement with the reference image on the
+    body attitude (rad, body axes) and the GNSS/INS reference point (m), :func:`iso.factors_ins.rig_error`."""
+    imgs, K, B_cv = _per_camera_mount(block, state)
+    rows = np.flatnonzero(~layout.is_reference)
+    out = np.empty((len(rows), 6))
+    for n, j in enumerate(rows.tolist()):
+        r = int(layout.reference_row[j])
+        cr, cj = imgs.camera[r], imgs.camera[j]
+        out[n] = rig_error(state.R_c2l[r] @ F_CV_PHOTO, state.C_l[r], B_cv[cr], K[cr], state.lever_arm_m[cr],
+                           state.R_c2l[j] @ F_CV_PHOTO, state.C_l[j], B_cv[cj], K[cj], state.lever_arm_m[cj])
     return out
 
 
@@ -101,14 +120,16 @@ def gnss_offset_of_images(block, layout, state) -> np.ndarray:
 
 
 def gnss_residuals(block, layout, state) -> np.ndarray:
-    """(N, 3) adjusted minus measured GNSS/INS reference point (local ENU, m), strip shift included."""
-    imgs, K, B_cv = _per_image_mount(block, state)
+    """(E, 3) adjusted minus measured GNSS/INS reference point (local ENU, m), GNSS shift included: one per
+    exposure, at its reference image."""
+    imgs, K, B_cv = _per_camera_mount(block, state)
     gnss_offsets = gnss_offset_of_images(block, layout, state)
-    out = np.empty((layout.n_images, 3))
-    for i in range(layout.n_images):
+    rows = np.flatnonzero(layout.is_reference)
+    out = np.empty((len(rows), 3))
+    for n, i in enumerate(rows.tolist()):
         c = int(imgs.camera[i])
-        p = reference_point(state.R_c2l[i] @ F_CV_PHOTO, state.C_l[i], B_cv[c], K, state.lever_arm_m[c])
-        out[i] = p + gnss_offsets[i] - imgs.position_l[i]
+        p = reference_point(state.R_c2l[i] @ F_CV_PHOTO, state.C_l[i], B_cv[c], K[c], state.lever_arm_m[c])
+        out[n] = p + gnss_offsets[i] - imgs.position_l[i]
     return out
 
 
@@ -119,9 +140,12 @@ def residuals_by_type(block, layout, state, graph, spans, values) -> tuple[dict,
     sig = obs.sigma_px[layout.obs_rows]
     r_px = projection_residuals(block, layout, state)
     gcp_obs = layout.is_gcp[layout.obs_point]
+    ref = layout.is_reference
     r_att = attitude_residuals(block, layout, state)
-    cov_att = attitude_cov_body(block, layout)
+    cov_att = attitude_cov_body(block, layout)[ref]
     r_gnss = gnss_residuals(block, layout, state)
+    r_rig = rig_residuals(block, layout, state)
+    sigma_rig = np.array([RIG_SIGMA_RAD] * 3 + [RIG_SIGMA_M] * 3)
     gcp = layout.is_gcp
     r_gcp = state.X_l[gcp] - block.points.xyz_l[layout.gcp_row[gcp]]
     sig_gcp = block.points.sigma_m[layout.gcp_row[gcp]]
@@ -129,12 +153,13 @@ def residuals_by_type(block, layout, state, graph, spans, values) -> tuple[dict,
         "projection_gcp": stats("projection_gcp", "px", r_px[gcp_obs], r_px[gcp_obs] / sig[gcp_obs, None]),
         "projection_tie": stats("projection_tie", "px", r_px[~gcp_obs], r_px[~gcp_obs] / sig[~gcp_obs, None]),
         "attitude": stats("attitude", "deg", np.degrees(r_att), _whiten(r_att, cov_att)),
-        "gnss": stats("gnss", "m", r_gnss, r_gnss / block.images.sigma_position_m),
+        "gnss": stats("gnss", "m", r_gnss, r_gnss / block.images.sigma_position_m[ref]),
+        "rig": stats("rig", "deg|m", np.column_stack([np.degrees(r_rig[:, :3]), r_rig[:, 3:]]), r_rig / sigma_rig),
         "gcp_prior": stats("gcp_prior", "m", r_gcp, r_gcp / sig_gcp),
     }
     arrays = {"projection_px": r_px, "projection_is_gcp": gcp_obs, "projection_obs_rows": layout.obs_rows,
-              "attitude_deg": np.degrees(r_att),
-              "gnss_m": r_gnss, "gcp_m": r_gcp}
+              "attitude_deg": np.degrees(r_att), "gnss_m": r_gnss, "ins_image_rows": np.flatnonzero(ref),
+              "gcp_m": r_gcp}
     chi2 = sum(s.chi2 for s in out.values())
     for kind in FACTOR_KINDS:
         if kind in out:

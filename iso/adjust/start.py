@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from iso.adjust.layout import mounts_c2b
 from iso.errors import InputError
 from iso.rotations import exp_so3, log_so3, paper_deg_from_boresight
 
@@ -110,11 +111,6 @@ class DataStart:
             parts.append(f"GNSS minus GCPs ({o[0]:+.3f}, {o[1]:+.3f}, {o[2]:+.3f}) m ± ({s[0]:.3f}, {s[1]:.3f}, "
                          f"{s[2]:.3f}) from {self.gnss_offset.n_gcps} GCPs")
         return "; ".join(parts)
-
-
-def _mount_of(config, camera: int):
-    mount_of = getattr(config, "mount_of", None)
-    return mount_of(camera) if mount_of is not None else config.mount
 
 
 def karcher_mean(R: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -211,7 +207,7 @@ def data_start(block, layout, state) -> DataStart:
         r[sel] = camera.ray_l_from_pixel(np.eye(3), obs.uv_px[rows[sel]])
         sigma_ray[sel] = obs.sigma_px[rows[sel]] / camera.focal_px
     n_views = np.bincount(point, minlength=n_pts)
-    M = np.stack([_mount_of(block.config, c).R_c2b for c in range(len(block.config.cameras))])
+    M = mounts_c2b(block.config)
     R_b2l = np.asarray(imgs.R_b2l)
     B = np.array(state.boresight, dtype=float)
     C = np.asarray(state.C_l, dtype=float)
