@@ -197,6 +197,34 @@ def _gnss_warnings(block, layout, arrays, start) -> list[str]:
             "vertical lever-arm error looks the same in a flight without oblique or banked images"]
 
 
+#: An estimated lever arm further than this many of its prior σ from the a priori value is reported.
+PRIOR_TENSION_SIGMAS = 5.0
+
+
+def _prior_warnings(block, layout, state, start) -> list[str]:
+    """A warning for each estimated lever arm that came out far outside its prior: the declared value or σ is
+    wrong, or something else (a GNSS datum offset, for the vertical) was absorbed by it."""
+    out = []
+    for c in layout.cameras:
+        mp = layout.mounts[c]
+        if mp.lever_arm_cov_m2 is None:
+            continue
+        d = np.asarray(state.lever_arm_m[c]) - mp.lever_arm_m
+        z = d / np.sqrt(np.diag(mp.lever_arm_cov_m2))
+        if np.abs(z).max() <= PRIOR_TENSION_SIGMAS:
+            continue
+        name = block.config.cameras[c].name
+        text = (f"the lever arm of camera {name!r} came out ({d[0]:+.3f}, {d[1]:+.3f}, {d[2]:+.3f}) m from its a "
+                f"priori value, {np.abs(z).max():.0f} times its prior sigma: the declared lever arm or its sigma is "
+                "wrong, or the lever arm absorbed something else")
+        if abs(z[2]) > PRIOR_TENSION_SIGMAS and start is not None and start.gnss_offset is not None and                 abs(start.gnss_offset.offset_m[2]) > 3.0 * start.gnss_offset.sigma_m[2]:
+            text += (f"; the GNSS heights lie {start.gnss_offset.offset_m[2]:+.2f} m from the GCPs (before the "
+                     "adjustment): a GNSS height offset looks like a vertical lever arm in level flight; estimate "
+                     "it with --gnss-shift block")
+        out.append(text)
+    return out
+
+
 def adjust_block(block, calibration=None, options: AdjustOptions | None = None) -> AdjustmentResult:
     """The integrated sensor orientation of ``block`` (:class:`iso.block.Block`) -> :class:`AdjustmentResult`.
 
@@ -264,7 +292,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     if layout.robust is not None:  # sigma0 of the robust cost: blunders the kernel has down-weighted do not count
         extra["chi2_gaussian"] = chi2
         chi2 = 2.0 * float(graph.error(solution.values))
-    warnings = _gnss_warnings(block, layout, arrays, start)
+    warnings = _gnss_warnings(block, layout, arrays, start) + _prior_warnings(block, layout, state, start)
     clock.lap("residuals")
     clock.timing["total"] = time.perf_counter() - clock.t0
     shifts = None

@@ -13,17 +13,20 @@ measurements, with nothing but the geometry of the rays:
    rays are nearly parallel are held at the median height of the others by a weak height prior
    (:data:`HEIGHT_PRIOR_RELATIVE` of their ray information), instead of being thrown to infinity or behind a
    camera.
-2. **Rotation of each image** with its centre fixed where the GNSS/INS and the lever arm put it: the rotation
-   that best turns the image's measured rays onto the directions to its points -- Wahba's problem, solved in
-   closed form by an SVD per image -- with robust (Huber, at :data:`HUBER_MEDIANS` times the median misfit)
-   weights, and a loose prior towards the INS attitude with the current boresight (σ = the INS σ combined with the
-   boresight's a priori σ) that only matters where an image has too few rays.
-3. **Boresight** of each camera: the mean on SO(3) of ``M^T R~_b^l^T R_c^l`` over its images (``R_c^l = R~_b^l M
-   B``, CONVENTIONS.md §2f), which also moves the INS prior of step 2.
+2. **Boresight** of each camera: with the INS attitudes as they are, the one rotation that best turns all the
+   camera's measured rays onto the directions to their points (``R_c^l = R~_b^l M B``, CONVENTIONS.md §2f) --
+   Wahba's problem, solved in closed form by an SVD -- with robust (Huber, at :data:`HUBER_MEDIANS` times the
+   median misfit) weights.
+3. **Rotation of each image** with its centre fixed where the GNSS/INS and the lever arm put it: in the first
+   stage, the INS attitude with the new boresight (the images rigid on the INS: the boresight is then the only
+   rotation, which converges fast for a precise INS and is not thrown by a noisy one); in the second, each image's
+   own Wahba rotation onto its rays, with the INS attitude and the boresight as a prior of the INS σ (a MEMS INS
+   with a degree of noise per image).
 
-Steps 1-3 are repeated until the median angular misfit of the rays stops falling by more than
-:data:`STALL_RATIO` a round (or is within :data:`CONSISTENT_SIGMAS` σ of the measurement noise), at most
-:data:`MAX_ROUNDS` rounds. This is resection-intersection: it makes the rays consistent within a few rounds but
+Each stage repeats 1-3 until the median angular misfit of the rays stops falling by its stall ratio a round
+(:data:`STAGES`; or is within :data:`CONSISTENT_SIGMAS` σ of the measurement noise). The rounds use every GCP
+measurement and :data:`SUBSET_PER_IMAGE` tie points per image (those seen most often); every point is intersected
+once more at the end. This is resection-intersection: it makes the rays consistent within a few rounds but
 converges slowly along the block's weak deformations (a common tilt of neighbouring images), which is exactly what
 the adjustment's Gauss-Newton steps then do in two or three iterations.
 
@@ -52,21 +55,28 @@ from iso.errors import InputError
 from iso.rotations import exp_so3, log_so3, paper_deg_from_boresight
 
 #: Relative weight of the height prior that holds a point with nearly parallel rays (fraction of its rays' mean
-#: information): it moves a well-intersected point (rays 20 deg apart) by about 1% of its height above the median.
+#: information): it moves a point intersected by two rays 20 deg apart by about 4% of its height above the median
+#: (a start, not a result), one with rays 2 deg apart by 80%.
 HEIGHT_PRIOR_RELATIVE = 1e-3
 #: Robust weights: Huber at this many times the round's median angular misfit.
 HUBER_MEDIANS = 3.0
-#: Stop when a round lowers the median misfit by less than this factor (or it is within CONSISTENT_SIGMAS of the
-#: measurement σ), after at most MAX_ROUNDS rounds.
-STALL_RATIO = 0.8
+#: The two stages: (stall ratio, most rounds). A stage stops when a round lowers the median misfit by less than
+#: its stall ratio (or the misfit is within CONSISTENT_SIGMAS of the measurement σ). Stage 1 holds the images rigid
+#: on the INS attitudes (only the boresight turns: fast for a precise INS, and robust to a noisy one); stage 2 lets
+#: each image turn (a MEMS INS with a degree of noise per image).
+STAGES = ((0.9, 10), (0.8, 6))
 CONSISTENT_SIGMAS = 3.0
-MAX_ROUNDS = 8
+#: Tie points per image in the rounds (all GCP measurements too); the final intersection uses every point.
+SUBSET_PER_IMAGE = 40
+#: The boresight check is trusted once the rays' misfit has fallen at least this much (fraction of the first).
+CONSISTENT_FINAL = 0.5
 #: Smallest σ of the INS prior of the rotation step (deg): the images, not the INS, turn the cameras here.
 PRIOR_FLOOR_DEG = 0.1
 #: A boresight the images put farther than this many a-priori σ from the a priori value is refused.
 MAX_PRIOR_SIGMAS = 5.0
-#: Karcher-mean iterations on SO(3) (each is exact to second order in the spread; 3 reach 1e-12 rad).
-KARCHER_ITERATIONS = 3
+#: Karcher-mean iterations on SO(3): at most this many, until the update is below KARCHER_TOL_RAD.
+KARCHER_ITERATIONS = 20
+KARCHER_TOL_RAD = 1e-13
 
 
 @dataclass(frozen=True)
@@ -120,7 +130,10 @@ def karcher_mean(R: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray
     w = w / w.sum()
     M = R[int(np.argmax(w))]
     for _ in range(KARCHER_ITERATIONS):
-        M = M @ exp_so3(np.einsum("n,ni->i", w, log_so3(M.T[None] @ R)))
+        step = np.einsum("n,ni->i", w, log_so3(M.T[None] @ R))
+        M = M @ exp_so3(step)
+        if np.linalg.norm(step) < KARCHER_TOL_RAD:
+            break
     return M
 
 
@@ -143,10 +156,14 @@ def intersect(C: np.ndarray, d: np.ndarray, point: np.ndarray, n_points: int, w:
               z_prior: float | None) -> np.ndarray:
     """Weighted least-squares intersection of rays ``C + s d`` (unit ``d``) grouped by ``point`` -> (P, 3); with
     ``z_prior`` a height prior of :data:`HEIGHT_PRIOR_RELATIVE` of each point's mean ray information holds points
-    whose rays are nearly parallel (the others barely move)."""
-    P = (np.eye(3) - d[:, :, None] * d[:, None, :]) * w[:, None, None]
-    Pc = np.einsum("nij,nj->ni", P, C)
-    A = np.stack([np.bincount(point, weights=P[:, i, j], minlength=n_points) for i in range(3) for j in range(3)],
+    whose rays are nearly parallel (the others barely move). A point whose rays all have zero weight is
+    intersected with unit weights; one with no ray at all is returned at the origin (it is not used)."""
+    P = (np.eye(3) - d[:, :, None] * d[:, None, :])
+    total = np.bincount(point, weights=w, minlength=n_points)
+    w = np.where(total[point] > 0, w, 1.0)
+    Pw = P * w[:, None, None]
+    Pc = np.einsum("nij,nj->ni", Pw, C)
+    A = np.stack([np.bincount(point, weights=Pw[:, i, j], minlength=n_points) for i in range(3) for j in range(3)],
                  -1).reshape(n_points, 3, 3)
     b = np.stack([np.bincount(point, weights=Pc[:, i], minlength=n_points) for i in range(3)], -1)
     trace = np.trace(A, axis1=1, axis2=2)
@@ -154,8 +171,8 @@ def intersect(C: np.ndarray, d: np.ndarray, point: np.ndarray, n_points: int, w:
         wz = HEIGHT_PRIOR_RELATIVE * trace / 2.0
         A[:, 2, 2] += wz
         b[:, 2] += wz * z_prior
-    else:  # a tiny ridge keeps points with one ray (or parallel rays) solvable; they are held by z_prior next
-        A += (1e-9 * trace + 1e-300)[:, None, None] * np.eye(3)
+    # a tiny ridge keeps points with one ray (or parallel rays) solvable, and unused ones at the origin
+    A += (1e-9 * trace + (trace == 0))[:, None, None] * np.eye(3)
     return np.linalg.solve(A, b[:, :, None])[:, :, 0]
 
 
@@ -183,6 +200,24 @@ def _gnss_offset(block, layout, X: np.ndarray, n_views: np.ndarray) -> GnssOffse
                               tuple(layout.point_ids[gcp].tolist()))
 
 
+def _subset(point: np.ndarray, image: np.ndarray, is_gcp_obs: np.ndarray, n_points: int, n_images: int,
+            per_image: int) -> np.ndarray:
+    """Observations for the rounds: every GCP measurement and, per image, the measurements of at least
+    ``per_image`` tie points (those seen in most images first, so that the subset keeps the block connected) ->
+    mask over the observations. The rounds only need the geometry, not every measurement."""
+    views = np.bincount(point, minlength=n_points)
+    keep_point = np.zeros(n_points, dtype=bool)
+    count = np.zeros(n_images, dtype=np.int64)
+    order = np.argsort(point, kind="stable")
+    starts = np.searchsorted(point[order], np.arange(n_points + 1))
+    for j in np.argsort(-views, kind="stable").tolist():
+        imgs = image[order[starts[j]:starts[j + 1]]]
+        if len(imgs) and count[imgs].min() < per_image:
+            keep_point[j] = True
+            count[imgs] += 1
+    return keep_point[point] | is_gcp_obs
+
+
 def data_start(block, layout, state) -> DataStart:
     """Starting values from the data (see the module docstring) -> :class:`DataStart` with the new state.
 
@@ -192,79 +227,85 @@ def data_start(block, layout, state) -> DataStart:
     a priori σ (a wrong nominal mount or attitude convention).
     """
     imgs, obs = block.images, block.observations
-    rows, point = layout.obs_rows, layout.obs_point
-    image = obs.image_index[rows]
+    all_rows, all_point = layout.obs_rows, layout.obs_point
     n_img, n_pts = layout.n_images, layout.n_points
     cam_of_image = np.asarray(imgs.camera)
-    if len(rows) == 0:
+    if len(all_rows) == 0:
         return DataStart(state, {}, 0, (0.0, 0.0), None)
+    all_image = obs.image_index[all_rows]
     # measured rays in photogrammetric camera axes (undistorted), once
-    r = np.zeros((len(rows), 3))
-    sigma_ray = np.zeros(len(rows))
+    all_r = np.zeros((len(all_rows), 3))
+    all_sigma = np.zeros(len(all_rows))
     for c in layout.cameras:
-        sel = cam_of_image[image] == c
+        sel = cam_of_image[all_image] == c
         camera = block.config.cameras[c]
-        r[sel] = camera.ray_l_from_pixel(np.eye(3), obs.uv_px[rows[sel]])
-        sigma_ray[sel] = obs.sigma_px[rows[sel]] / camera.focal_px
-    n_views = np.bincount(point, minlength=n_pts)
+        all_r[sel] = camera.ray_l_from_pixel(np.eye(3), obs.uv_px[all_rows[sel]])
+        all_sigma[sel] = obs.sigma_px[all_rows[sel]] / camera.focal_px
+    sub = _subset(all_point, all_image, layout.is_gcp[all_point], n_pts, n_img, SUBSET_PER_IMAGE)
+    image, point, r, w_ray = all_image[sub], all_point[sub], all_r[sub], 1.0 / all_sigma[sub] ** 2
+    n_views = np.bincount(all_point, minlength=n_pts)
     M = mounts_c2b(block.config)
     R_b2l = np.asarray(imgs.R_b2l)
     B = np.array(state.boresight, dtype=float)
     C = np.asarray(state.C_l, dtype=float)
-    R = np.array(state.R_c2l, dtype=float)
-    # the loose INS prior of the rotation step: INS σ (largest axis) and the boresight's a priori σ
-    sigma_b = np.array([layout.mounts[c].boresight_cov_deg2.max() ** 0.5 if layout.estimates_boresight(c) else 0.0
-                        for c in range(len(block.config.cameras))]) if layout.cameras else np.zeros(0)
-    sigma_prior = np.radians(np.maximum(np.hypot(np.asarray(imgs.sigma_attitude_deg).max(axis=1),
-                                                 sigma_b[cam_of_image]), PRIOR_FLOOR_DEG))
+    # the INS prior of the rotation step: the INS σ (largest axis), floored
+    sigma_prior = np.radians(np.maximum(np.asarray(imgs.sigma_attitude_deg).max(axis=1), PRIOR_FLOOR_DEG))
     w_prior = 1.0 / sigma_prior ** 2
-    w_ray = 1.0 / sigma_ray ** 2
-    noise = float(np.median(sigma_ray))
-    z_prior, depth, misfits, robust = None, None, [], np.ones(len(rows))
-    X = np.asarray(state.X_l, dtype=float)
+    cam_of_obs = cam_of_image[image]
+    noise = float(np.median(all_sigma))
+    z_ref = float(np.median(block.points.xyz_l[:, 2])) if len(block.points) else float(np.median(C[:, 2])) - 100.0
+    estimated = [c for c in layout.cameras if layout.estimates_boresight(c)]
+    R = R_b2l @ M[cam_of_image] @ B[cam_of_image]
+    z_prior, depth, misfits, robust = None, None, [], np.ones(len(image))
     rounds = 0
-    for rounds in range(1, MAX_ROUNDS + 1):
-        d = np.einsum("nij,nj->ni", R[image], r)
-        if depth is None:  # first round: the depth a level camera would have over the known points or the flight
-            z_ref = float(np.median(block.points.xyz_l[:, 2])) if len(block.points) else float(np.median(C[:, 2])) - \
-                100.0
-            depth = np.maximum(np.abs((C[image, 2] - z_ref) / np.minimum(d[:, 2], -1e-3)), 1.0)
-        X = intersect(C[image], d, point, n_pts, robust / depth ** 2, z_prior)
-        if z_prior is None:
-            good = n_views >= 3
-            z_prior = float(np.median(X[good if good.any() else slice(None), 2]))
+    for stage, (stall, max_rounds) in enumerate(STAGES):
+        first_of_stage = len(misfits)
+        for _ in range(max_rounds):
+            rounds += 1
+            d = np.einsum("nij,nj->ni", R[image], r)
+            if depth is None:  # first round: the depth over the known points (or 100 m below the flight)
+                depth = np.maximum(np.abs((C[image, 2] - z_ref) / np.minimum(d[:, 2], -1e-3)), 1.0)
             X = intersect(C[image], d, point, n_pts, robust / depth ** 2, z_prior)
-        v = X[point] - C[image]
-        depth = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
-        v /= depth[:, None]
-        angle = _angles(v, d)
-        med = float(np.median(angle))
-        misfits.append(med)
-        robust = np.minimum(1.0, HUBER_MEDIANS * med / np.maximum(angle, 1e-15))
-        robust[np.einsum("ni,ni->n", v, d) <= 0.0] = 0.0  # a point behind the camera this round: no say
-        R_prior = R_b2l @ M[cam_of_image] @ B[cam_of_image]
-        R = wahba(image, v, r, robust * w_ray, n_img, R_prior, w_prior)
-        for c in layout.cameras:
-            if layout.estimates_boresight(c):
-                mine = cam_of_image == c
-                B[c] = karcher_mean(np.swapaxes(M[c], -1, -2)[None] @ np.swapaxes(R_b2l[mine], -1, -2) @ R[mine])
-        if med <= CONSISTENT_SIGMAS * noise or (len(misfits) > 1 and med > STALL_RATIO * misfits[-2]):
-            break
-    # the points and misfit at the final rotations
-    d = np.einsum("nij,nj->ni", R[image], r)
-    X = intersect(C[image], d, point, n_pts, robust / depth ** 2, z_prior)
-    v = X[point] - C[image]
+            if z_prior is None:
+                good = (n_views >= 3) & (np.bincount(point, minlength=n_pts) > 0)
+                z_prior = float(np.median(X[good if good.any() else np.bincount(point, minlength=n_pts) > 0, 2]))
+                X = intersect(C[image], d, point, n_pts, robust / depth ** 2, z_prior)
+            v = X[point] - C[image]
+            depth = np.maximum(np.linalg.norm(v, axis=1), 1e-3)
+            v /= depth[:, None]
+            angle = _angles(v, d)
+            med = float(np.median(angle))
+            misfits.append(med)
+            robust = np.minimum(1.0, HUBER_MEDIANS * med / np.maximum(angle, 1e-15))
+            robust[np.einsum("ni,ni->n", v, d) <= 0.0] = 0.0  # a point behind the camera this round: no say
+            # boresight step: with the INS attitudes as they are, the one rotation of each camera that turns all
+            # its rays onto the directions to their points
+            u = np.einsum("nji,nj->ni", R_b2l[image] @ M[cam_of_obs], v)  # in nominal-mount camera axes
+            for c in estimated:
+                mine = cam_of_obs == c
+                B[c] = wahba(np.zeros(int(mine.sum()), np.int64), u[mine], r[mine], (robust * w_ray)[mine], 1,
+                             B[c][None], np.zeros(1))[0]
+            if stage == 0:  # rigid on the INS: the boresight is the only rotation
+                R = R_b2l @ M[cam_of_image] @ B[cam_of_image]
+            else:  # each image's own rotation, with the INS attitude and the boresight as its prior
+                R = wahba(image, v, r, robust * w_ray, n_img, R_b2l @ M[cam_of_image] @ B[cam_of_image], w_prior)
+            if med <= CONSISTENT_SIGMAS * noise or (len(misfits) - first_of_stage > 1 and
+                                                    med > stall * misfits[-2]):
+                break
+    # every point at the final rotations, and the misfit there
+    d = np.einsum("nij,nj->ni", R[all_image], all_r)
+    depth = np.maximum(np.abs((C[all_image, 2] - z_prior) / np.minimum(d[:, 2], -1e-3)), 1.0)
+    X = intersect(C[all_image], d, all_point, n_pts, 1.0 / depth ** 2, z_prior)
+    v = X[all_point] - C[all_image]
     final = float(np.median(_angles(v / np.linalg.norm(v, axis=1)[:, None], d)))
     gnss = _gnss_offset(block, layout, X, n_views)
     boresight_deg = {}
-    for c in layout.cameras:
-        if not layout.estimates_boresight(c):
-            continue
+    for c in estimated:
         mp = layout.mounts[c]
         b = np.array(paper_deg_from_boresight(B[c]), dtype=float)
         sigma = np.sqrt(np.diag(mp.boresight_cov_deg2))
         far = np.abs(b - mp.boresight_deg) > MAX_PRIOR_SIGMAS * sigma
-        if far.any() and final <= 10.0 * CONSISTENT_SIGMAS * noise:
+        if far.any() and final <= CONSISTENT_FINAL * misfits[0]:
             name = block.config.cameras[c].name
             raise InputError(
                 f"the images of camera {name!r} put its boresight at ({b[0]:+.2f}, {b[1]:+.2f}, {b[2]:+.2f}) deg, "

@@ -7,7 +7,7 @@ import pytest
 from iso.errors import InputError
 from iso.factors import boresight_cv_from_paper_deg
 from iso.factors_ins import (attitude_cov_body_rad2, gnss_position_factor, imu_attitude_factor, mount_cv,
-                             reference_point)
+                             reference_point, rig_factor)
 from iso.keys import bias_key, boresight_key, gnss_shift_key, insert_value, lever_arm_key, pose_key
 from iso.rotations import (F_CV_PHOTO, R_C2B_NADIR, T_NED_ENU, exp_so3, geodesic_angle_deg, log_so3,
                            rot_from_rph_deg)
@@ -324,3 +324,67 @@ def test_gnss_input_errors():
         gnss_position_factor(0, 0, [1.0, 2.0, 3.0], [0.1, 0.0, 0.1], R_C2B_NADIR)
     with pytest.raises(InputError, match="mount"):
         gnss_position_factor(0, 0, [1.0, 2.0, 3.0], SIGMA_ENU_M, np.diag([1.0, 1.0, -1.0]))
+
+
+# ------------------------------------------------------------------------------------------------------- rigs
+def _rig_truth(rng):
+    """One exposure of a two-camera rig: a nadir and a 45 deg forward oblique camera on one body, each with its own
+    boresight and lever arm; the poses built from the body as the simulator builds them."""
+    R_b2l = T_NED_ENU @ rot_from_rph_deg(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-180, 180))
+    p = np.array([50.0, 20.0, 300.0])
+    mounts = [R_C2B_NADIR, exp_so3([0.0, np.radians(45.0), 0.0]) @ R_C2B_NADIR]
+    B = [boresight_cv_from_paper_deg(0.8, -0.6, 0.5), boresight_cv_from_paper_deg(-1.5, 1.2, 2.0)]
+    lever = [np.array([0.3, -0.1, -0.8]), np.array([0.5, 0.2, -0.7])]
+    poses = [gtsam.Pose3(gtsam.Rot3(R_b2l @ mount_cv(M) @ b), p + R_b2l @ l) for M, b, l in zip(mounts, B, lever)]
+    v = gtsam.Values()
+    for c in range(2):
+        insert_value(v, pose_key(c), poses[c])
+        insert_value(v, boresight_key(c), gtsam.Rot3(B[c]))
+        insert_value(v, lever_arm_key(c), lever[c])
+    return v, mounts, B, lever
+
+
+def _rig_variants(mounts, B, lever):
+    return {"all": rig_factor(0, 0, 1, 1, mounts[0], mounts[1]),
+            "fixed": rig_factor(0, 0, 1, 1, mounts[0], mounts[1], fixed_boresight_ref_cv=B[0], lever_arm_m=lever[1])}
+
+
+def test_rig_constraint_is_zero_on_a_rigid_rig_and_its_jacobians_are_right():
+    rng = np.random.default_rng(5)
+    v, mounts, B, lever = _rig_truth(rng)
+    for name, f in _rig_variants(mounts, B, lever).items():
+        assert np.abs(f.unwhitenedError(v)).max() < ZERO_ATOL, name
+    far = gtsam.Values()  # Jacobians far from the truth: every key moved
+    for k in v.keys():
+        if k in (pose_key(0), pose_key(1)):
+            insert_value(far, k, gtsam.Pose3(gtsam.Rot3(exp_so3(rng.normal(size=3))), rng.normal(size=3) * 100))
+        elif k in (boresight_key(0), boresight_key(1)):
+            insert_value(far, k, gtsam.Rot3(exp_so3(rng.normal(size=3) * 0.3)))
+        else:
+            insert_value(far, k, rng.normal(size=3))
+    for name, f in _rig_variants(mounts, B, lever).items():
+        H = unwhitened_jacobians(f, far)
+        for k in f.keys():
+            np.testing.assert_allclose(H[k], numerical_jacobian(f, far, k), atol=JACOBIAN_ATOL, rtol=0, err_msg=name)
+
+
+def test_rig_constraint_sees_a_turned_camera_and_a_moved_one():
+    rng = np.random.default_rng(6)
+    v, mounts, B, lever = _rig_truth(rng)
+    f = _rig_variants(mounts, B, lever)["all"]
+    turned = gtsam.Values(v)
+    turned.update(pose_key(1), v.atPose3(pose_key(1)).compose(gtsam.Pose3(gtsam.Rot3(exp_so3([0, 0, 1e-4])),
+                                                                          np.zeros(3))))
+    e = f.unwhitenedError(turned)
+    assert np.linalg.norm(e[:3]) == pytest.approx(1e-4, rel=1e-6)
+    # the implied reference point turns with the camera about its lever arm: |w x l| <= 1e-4 rad |l|
+    assert 0.0 < np.linalg.norm(e[3:]) <= 1e-4 * np.linalg.norm(lever[1]) * (1 + 1e-6)
+    moved = gtsam.Values(v)
+    moved.update(pose_key(1), gtsam.Pose3(v.atPose3(pose_key(1)).rotation(), v.atPose3(pose_key(1)).translation()
+                                          + np.array([0.0, 0.0, 0.01])))
+    np.testing.assert_allclose(f.unwhitenedError(moved)[3:], [0.0, 0.0, -0.01], atol=1e-9)
+
+
+def test_a_rig_constraint_between_images_of_one_camera_is_refused():
+    with pytest.raises(InputError, match="same camera"):
+        rig_factor(0, 1, 1, 1, R_C2B_NADIR, R_C2B_NADIR)
