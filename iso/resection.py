@@ -371,8 +371,8 @@ def resect_block(block, *, max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, cameras
     """
     from iso.rotations import boresight_from_paper_deg
 
-    obs, pts, mount = block.observations, block.points, block.config.mount
-    M, B_prior = mount.R_c2b, boresight_from_paper_deg(*mount.boresight_deg)
+    obs, pts = block.observations, block.points
+    mount_of = getattr(block.config, "mount_of", lambda c: block.config.mount)  # each camera's a priori mount
     gcp_row = {pid: j for j, pid in enumerate(pts.ids.tolist()) if pts.role[j] == "gcp"}
     point_rows = np.array([gcp_row.get(p, -1) for p in obs.point_id.tolist()], dtype=np.int64)
     gcp_obs = np.flatnonzero(point_rows >= 0)
@@ -392,8 +392,9 @@ def resect_block(block, *, max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, cameras
         if problem:
             skipped.append(SkippedImage(str(image_id), len(sel), problem))
             continue
-        R_b2l = block.images.R_b2l[i]
-        start = (R_b2l @ M @ B_prior, block.images.position_l[i] + R_b2l @ mount.lever_arm_m)
+        R_b2l, mount = block.images.R_b2l[i], mount_of(int(block.images.camera[i]))
+        start = (R_b2l @ mount.R_c2b @ boresight_from_paper_deg(*mount.boresight_deg),
+                 block.images.position_l[i] + R_b2l @ mount.lever_arm_m)
         try:
             res = resect_image(camera, uv, obs.sigma_px[sel], X, pts.sigma_m[rows], point_ids=pts.ids[rows],
                                image_id=str(image_id), max_sigma_rot_deg=max_sigma_rot_deg, start=start)
