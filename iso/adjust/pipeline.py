@@ -217,8 +217,10 @@ def _prior_warnings(block, layout, state, start) -> list[str]:
         text = (f"the lever arm of camera {name!r} came out ({d[0]:+.3f}, {d[1]:+.3f}, {d[2]:+.3f}) m from its a "
                 f"priori value, {np.abs(z).max():.0f} times its prior sigma: the declared lever arm or its sigma is "
                 "wrong, or the lever arm absorbed something else")
-        if abs(z[2]) > PRIOR_TENSION_SIGMAS and start is not None and start.gnss_offset is not None and                 abs(start.gnss_offset.offset_m[2]) > 3.0 * start.gnss_offset.sigma_m[2]:
-            text += (f"; the GNSS heights lie {start.gnss_offset.offset_m[2]:+.2f} m from the GCPs (before the "
+        offset = None if start is None else start.gnss_offset
+        if abs(z[2]) > PRIOR_TENSION_SIGMAS and offset is not None and \
+                abs(offset.offset_m[2]) > 3.0 * offset.sigma_m[2]:
+            text += (f"; the GNSS heights lie {offset.offset_m[2]:+.2f} m from the GCPs (before the "
                      "adjustment): a GNSS height offset looks like a vertical lever arm in level flight; estimate "
                      "it with --gnss-shift block")
         out.append(text)

@@ -569,7 +569,7 @@ def check_gnss_offset(block, measured: _Measured, far_rows: np.ndarray) -> list[
     roles = sorted(set(block.points.role[points].tolist()))
     what = {("gcp",): "GCPs", ("check",): "check points"}.get(tuple(roles), "GCPs and check points")
     source = f"from {n} {what} intersected from the GNSS/INS poses"
-    advice = "consider estimating a GNSS shift (iso adjust --gnss-shift)"
+    advice = "consider estimating it: iso adjust --gnss-shift block (iso calibrate --method iso --iso-gnss-shift block)"
     out = []
     up, se_up = float(offset[2]), float(se[2])
     if abs(up) > max(OFFSET_SE_FACTOR * se_up, OFFSET_SIGMAS * float(sigma[2])):

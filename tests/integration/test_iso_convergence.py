@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from iso.adjust import AdjustOptions, calibrate_iso
-from iso.simulate import apply_overrides, preset, simulate
+from iso.simulate import preset, simulate
 
 from tests.integration.hard_flights import hard_flight
 

@@ -195,7 +195,7 @@ def test_a_gnss_height_offset_is_a_warning_and_exit_0(implausible_results):
     _, (code, out, err) = implausible_results["gnss_up_15"]
     assert code == 0 and err == "", err
     found = [s for s in out.split("\n") if s.startswith("warning: GNSS heights are ~")]
-    assert len(found) == 1 and "above the GCPs" in found[0] and "--gnss-shift" in found[0], out
+    assert len(found) == 1 and "above the GCPs" in found[0] and "--gnss-shift block" in found[0], out
     assert abs(float(found[0].split("~")[1].split(" ")[0]) - 15.0) <= 1.0, found[0]
 
 

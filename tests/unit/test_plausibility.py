@@ -222,7 +222,7 @@ def test_a_gnss_height_offset_is_a_warning_with_its_size(tmp_path, name):
     block = load_project(folder)  # a warning, not an error: the adjustment can estimate a shift
     [warning] = check_plausible(block)
     assert abs(_offset_m(warning) - GNSS_OFFSET_M) <= GNSS_OFFSET_ATOL_M, warning
-    assert "--gnss-shift" in warning
+    assert "--gnss-shift block" in warning
 
 
 def test_gnss_heights_below_the_ground_are_an_offset_not_a_crs_error(tmp_path):
