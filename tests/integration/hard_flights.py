@@ -4,8 +4,9 @@ Each flight starts from a preset and draws, from its own seed: the true boresigh
 (the a priori boresight stays 0 with σ 3 deg), the heading of the strips, the site (four UTM zones on both
 hemispheres), a lever arm up to 0.5 m off its a priori value (declared with σ 0.3 m, so the prior is honest), and
 either per-strip attitude drift (a constant INS offset per strip, declared as the 'strip' bias model) or the
-preset's random walk. INS errors are drawn as an INS reports them, on the roll, pitch and heading angles
-(``ins.error_form = "euler"``), not in the body-axes form the adjustment's INS factor assumes.
+preset's random walk (from an isotropic start, as the format declares one spread). INS errors are drawn as an INS
+reports them, on the roll, pitch and heading angles (``ins.error_form = "euler"``), not in the body-axes form the
+adjustment's INS factor assumes.
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ def hard_settings(seed: int, grade: str = "navigation", drift: str = "strip", ba
         offset = 0.01 if grade == "navigation" else 0.2
         overrides += ["ins.bias_sigma_deg=0", "ins.bias_walk_deg_per_sqrt_s=0",
                       f"ins.strip_offset_sigma_deg={_vec([offset] * 3)}"]
+    else:  # the format declares one start spread for the three axes: draw it isotropic, as declared
+        start = 0.002 if grade == "navigation" else 0.05
+        overrides.append(f"ins.bias_sigma_deg={_vec([start] * 3)}")
     return apply_overrides(preset(name), overrides)
 
 

@@ -112,7 +112,7 @@ def test_a_clean_flight_gets_no_gnss_warning():
     assert calibrate_iso(flight.block, QUIET).warnings == ()
 
 
-def _rig(seed: int):
+def _rig(seed: int, within_3_sigma: bool = True):
     settings = preset("oblique-rig")
     flight = simulate(settings, seed)
     r = calibrate_iso(flight.block, QUIET)
@@ -122,7 +122,8 @@ def _rig(seed: int):
     for truth in flight.truth.cameras:
         m = r.mount(truth.name)
         e = m.boresight_deg - np.asarray(truth.boresight_deg)
-        assert np.all(np.abs(e) <= K_SIGMA * m.sigma_boresight_deg), (truth.name, e, m.sigma_boresight_deg)
+        if within_3_sigma:
+            assert np.all(np.abs(e) <= K_SIGMA * m.sigma_boresight_deg), (truth.name, e, m.sigma_boresight_deg)
         nees.append(_nees(e, m.boresight_cov_deg2))
     return np.array(nees)
 
@@ -135,8 +136,10 @@ def test_a_five_camera_oblique_rig_returns_each_boresight_within_3_sigma():
 @pytest.mark.slow
 def test_rig_nees_over_20_flights():
     """The cameras of a rig share the INS bias of each flight, so the five NEES of one flight are correlated: the
-    band is that of the 20 independent flights' mean NEES (over the cameras)."""
-    per_flight = np.array([_rig(seed).mean() for seed in SLOW_SEEDS])
+    band is that of the 20 independent flights' mean NEES (over the cameras). (Each component within 3 sigma is
+    the single flight's test above: over 300 components one beyond 3 sigma is an ordinary draw.)"""
+    per_flight = np.array([_rig(seed, within_3_sigma=False).mean() for seed in SLOW_SEEDS])
+    assert np.all(per_flight < CHI2_3_999)
     lo, hi = chi2_3_mean_band(len(per_flight))
     assert lo < per_flight.mean() < hi, per_flight
 
