@@ -4,6 +4,8 @@ Two families, so that callers (and the CLI's exit codes) can tell a user's mista
 
 * :class:`InputError` -- the input is wrong (a file, a value, an argument). It names where: file, line, column.
 * :class:`NumericalError` -- the input was accepted but the computation failed (no convergence, singular system).
+* :class:`MisfitError` -- the computation converged, but its sigma0 says the declared sigmas cannot describe the
+  data; the result is refused (not written where a production flight would apply it) unless the user accepts it.
 """
 
 from __future__ import annotations
@@ -44,3 +46,10 @@ class InputError(IsoError, ValueError):
 
 class NumericalError(IsoError, RuntimeError):
     """A computation failed on accepted input: singular system, no convergence, degenerate geometry."""
+
+
+class MisfitError(IsoError, RuntimeError):
+    """A converged solution whose sigma0 is far from 1: the residuals are many times what the declared sigmas allow
+    (wrong sigmas, an undeclared bias, blunders). The command refuses to write the calibration or the EO and says
+    which factor type carries the misfit; the user may accept it (``--accept-misfit``). Exit code 1, not 2: the
+    files are readable, their numbers do not fit together."""

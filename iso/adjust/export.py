@@ -60,38 +60,67 @@ SIGMA0_TEST_SIGMAS = 5.0
 
 def sigma0_diagnosis(result) -> str | None:
     """A sentence for a person when sigma0 says the declared sigmas do not fit the residuals, else None. Names the
-    factor type whose normalised residuals are furthest from 1 and what it means for the covariances."""
+    factor type whose normalised residuals carry most of the misfit (and the others far from 1), and what it means
+    for the covariances. With a robust kernel, sigma0 is the robust cost's (``result.sigma0``)."""
     dof, chi2 = result.dof, result.chi2
     if dof <= 0 or abs(chi2 - dof) <= SIGMA0_TEST_SIGMAS * np.sqrt(2.0 * dof):
         return None
+    words = {"projection_gcp": "image measurements of the GCPs", "projection_tie": "image measurements of the tie "
+             "points", "attitude": "INS attitudes", "gnss": "GNSS positions", "gcp_prior": "surveyed GCP coordinates",
+             "rig": "rig ties between the cameras of one exposure", "boresight_prior": "a priori boresight",
+             "lever_arm_prior": "a priori lever arm", "bias_prior": "attitude-bias prior",
+             "bias_walk": "attitude-bias random walk", "gnss_shift_prior": "GNSS shift prior",
+             "gnss_drift_prior": "GNSS drift prior", "calibration_prior": "camera calibration prior"}
     # the factor type that carries most of the misfit: its number of residual components times (rms^2 - 1)
     kinds = [(k, st.rms_normalized, st.n * len(st.rms) * (st.rms_normalized ** 2 - 1.0))
              for k, st in result.residuals.items() if st.n and st.unit != "whitened"]
     s0 = result.sigma0
+    large = s0 > 1.0
+    kind, rms, _ = (max if large else min)(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
+    others = [(k, r) for k, r, _ in kinds if k != kind and (r > 3.0 if large else r < 1.0 / 3.0)]
+    mostly = f"mostly {kind} ({words.get(kind, kind)}), normalised rms {rms:.2f}"
+    if others:
+        mostly += "; also " + ", ".join(f"{k} ({words.get(k, k)}) {r:.2f}" for k, r in others)
+    robust = getattr(getattr(result, "options", None), "robust", None)
     if result.a_posteriori:
-        return (f"sigma0 {s0:.2f}: the residuals do not fit the declared sigmas; the covariances shown are scaled "
-                "by sigma0^2 (a posteriori), which is right if every declared sigma is off by that one factor.")
-    if s0 > 1.0:
-        kind, rms, _ = max(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
-        return (f"sigma0 {s0:.2f}: the residuals are {s0:.1f}x larger than the declared sigmas allow (mostly "
-                f"{kind}, normalised rms {rms:.2f}); the covariances assume the declared sigmas and are optimistic "
-                "by about that factor. Check the declared sigmas and the largest residuals (blunders: --robust).")
-    kind, rms, _ = min(kinds, key=lambda t: t[2]) if kinds else ("?", float("nan"), 0.0)
-    return (f"sigma0 {s0:.2f}: the residuals are smaller than the declared sigmas (mostly {kind}, normalised rms "
-            f"{rms:.2f}); the covariances are pessimistic by about 1/sigma0 = {1.0 / s0:.1f}x (a common factor: "
-            "--a-posteriori).")
+        return (f"sigma0 {s0:.2f}: the residuals do not fit the declared sigmas ({mostly}); the covariances shown are "
+                "scaled by sigma0^2 (a posteriori), which is right if every declared sigma is off by that one factor.")
+    if large:
+        blunders = (f"the {robust} kernel is on, so this is not a few blunders" if robust else
+                    "blunders: --robust")
+        return (f"sigma0 {s0:.2f}: the residuals are {s0:.1f}x larger than the declared sigmas allow ({mostly}); "
+                "the covariances assume the declared sigmas and are optimistic by about that factor. Check the "
+                f"declared sigmas and the largest residuals ({blunders}).")
+    return (f"sigma0 {s0:.2f}: the residuals are smaller than the declared sigmas ({mostly}); the covariances are "
+            f"pessimistic by about 1/sigma0 = {1.0 / s0:.1f}x (a common factor: --a-posteriori).")
 
 
-def summary_text(block, result) -> str:
-    """A few lines a person reads: what was adjusted, the boresight with σ, lever arm, sigma0, residuals, time."""
+def summary_text(block, result, *, status: str | None = None) -> str:
+    """A few lines a person reads: what was adjusted, sigma0 (the robust one and the plain chi2 with a kernel), the
+    boresight with σ per camera (and their correlations between cameras), lever arm, GNSS shifts and drifts, the
+    data start, warnings, residuals, time. ``status``: a line said right after sigma0 (a refusal, an accepted
+    misfit)."""
     lines = [f"ISO adjustment of {block.config.name!r}: {result.n_images} images, {result.n_observations} image "
              f"measurements, bias model {result.bias.model if result.bias is not None else 'none'}, "
              f"{'converged' if result.converged else 'NOT converged'} in {len(result.trace.iterations)} iterations",
              f"  sigma0 {result.sigma0:.4f} (chi2 {result.chi2:.1f}, dof {result.dof}); covariances "
              + ("a posteriori (scaled by sigma0^2)" if result.a_posteriori else "from the declared sigmas")]
+    options = getattr(result, "options", None)
+    chi2_gaussian = result.extra.get("chi2_gaussian")
+    if chi2_gaussian is not None:
+        kernel = getattr(options, "robust", None) or "robust"
+        threshold = getattr(options, "robust_threshold_px", None)
+        at = f" at {threshold:g} px" if threshold is not None else ""
+        plain = np.sqrt(chi2_gaussian / result.dof) if result.dof > 0 else float("nan")
+        lines.append(f"  sigma0 is that of the robust cost ({kernel} kernel{at} on the image measurements: what it "
+                     f"down-weights counts less); plain least squares: chi2 {chi2_gaussian:.1f}, sigma0 {plain:.4f}")
+    if status:
+        lines.append(f"  {status}")
     diagnosis = sigma0_diagnosis(result)
     if diagnosis:
         lines.append(f"  note: {diagnosis}")
+    for w in getattr(result, "warnings", ()) or ():
+        lines.append(f"  warning: {w}")
     for m in result.mounts:
         b, s = m.boresight_deg, m.sigma_boresight_deg
         state = "estimated" if m.boresight_estimated else "fixed"
@@ -101,6 +130,50 @@ def summary_text(block, result) -> str:
         state = "estimated" if m.lever_arm_estimated else "fixed"
         lines.append(f"    lever arm ({state}) {la[0]:+.4f} {la[1]:+.4f} {la[2]:+.4f} m, sigma "
                      f"{sl[0]:.4f} {sl[1]:.4f} {sl[2]:.4f} m")
+    labels, corr = result.correlations
+    labels, corr = list(labels), np.asarray(corr, dtype=float)
+    at = {}
+    for k, label in enumerate(labels):
+        camera, _, what = str(label).rpartition(":")
+        if what.startswith("boresight_"):
+            at.setdefault(camera, {})[what[len("boresight_"):]] = k
+    cams = [c for c in at if all(a in at[c] for a in ("ax", "ay", "az"))]
+    if len(cams) > 1:
+        lines.append("  boresight correlations between cameras (rows: the first camera's ax, ay, az; columns: the "
+                     "second's):")
+        for i, a in enumerate(cams):
+            for b in cams[i + 1:]:
+                block3 = corr[np.ix_([at[a][x] for x in ("ax", "ay", "az")], [at[b][x] for x in ("ax", "ay", "az")])]
+                lines.append(f"    {a!r} / {b!r}: " + " | ".join(" ".join(f"{v:+.2f}" for v in row)
+                                                             for row in block3))
+    shifts = getattr(result, "gnss_shifts", None)
+    if shifts is not None:
+        lines.append(f"  GNSS shift ({shifts.mode}; local ENU at the project origin; GNSS measured = true + shift"
+                     + (" + drift (t - t0))" if shifts.drift_m_per_s is not None else ")"))
+        sig = shifts.sigma_m
+        dsig = shifts.sigma_drift_m_per_s
+        for u, name in enumerate(shifts.names.tolist()):
+            o = shifts.offset_m[u]
+            lines.append(f"    {str(name):>8s}  shift e {o[0]:+.4f} n {o[1]:+.4f} u {o[2]:+.4f} m, sigma "
+                         f"{sig[u][0]:.4f} {sig[u][1]:.4f} {sig[u][2]:.4f} m (t0 {shifts.t0_s[u]:.1f} s)")
+            if shifts.drift_m_per_s is not None:
+                d = shifts.drift_m_per_s[u]
+                lines.append(f"    {'':>8s}  drift e {d[0]:+.6f} n {d[1]:+.6f} u {d[2]:+.6f} m/s, sigma "
+                             f"{dsig[u][0]:.6f} {dsig[u][1]:.6f} {dsig[u][2]:.6f} m/s")
+    start = getattr(result, "start", None)
+    if start:
+        misfit = start.get("ray_misfit_arcsec") or [float("nan"), float("nan")]
+        text = (f"  data start: {start.get('rounds')} rounds of intersection and resection, median ray misfit "
+                f"{misfit[0]:.1f}\" -> {misfit[1]:.1f}\"")
+        for name, b in (start.get("boresight_deg_from_images") or {}).items():
+            text += f"; boresight of {name!r} from the images ({b[0]:+.4f}, {b[1]:+.4f}, {b[2]:+.4f}) deg"
+        if start.get("gnss_minus_gcps_m") is not None:
+            o, s = start["gnss_minus_gcps_m"], start.get("gnss_minus_gcps_sigma_m") or [float("nan")] * 3
+            text += (f"; GNSS minus GCPs ({o[0]:+.3f}, {o[1]:+.3f}, {o[2]:+.3f}) m ± ({s[0]:.3f}, {s[1]:.3f}, "
+                     f"{s[2]:.3f}) from {start.get('gnss_minus_gcps_n')} GCPs")
+        lines.append(text)
+    elif getattr(options, "start", None) == "prior":
+        lines.append("  start: the GNSS/INS records and the a priori mount as they are (start 'prior')")
     for kind, st in result.residuals.items():
         if st.n and st.unit != "whitened":
             rms = " ".join(f"{v:.4g}" for v in st.rms)
@@ -119,24 +192,47 @@ def summary_text(block, result) -> str:
     return "\n".join(lines)
 
 
-def write_results(out_dir, block, result) -> list:
+def write_results(out_dir, block, result, *, camera: str | None = None, calibration_extra: dict | None = None,
+                  status: str | None = None, summary: bool = True) -> list:
     """Write eo.csv, calibration.json (one per camera if several: calibration_<camera>.json) and summary.txt into
-    ``out_dir`` (created if needed). Returns the paths written."""
+    ``out_dir`` (created if needed). Returns the paths written.
+
+    ``camera``: write that camera's calibration only, as calibration.json. ``calibration_extra``: keys added to every
+    calibration file (e.g. ``accepted_misfit``). With a robust kernel the files also say so (``robust_kernel``) and
+    carry the plain least-squares chi2 (``chi2_gaussian``) beside the robust cost's ``chi2`` and ``sigma0``.
+    ``status``: a line of the summary (:func:`summary_text`). ``summary=False``: no summary.txt (a command that
+    writes its own summary)."""
+    from dataclasses import replace
     from pathlib import Path
 
     from iso.project.results import write_calibration, write_eo_csv
+
+    extra = {}
+    chi2_gaussian = (getattr(result, "extra", None) or {}).get("chi2_gaussian")
+    if chi2_gaussian is not None:
+        options = getattr(result, "options", None)
+        extra = {"chi2_gaussian": float(chi2_gaussian),
+                 "robust_kernel": {"kernel": getattr(options, "robust", None),
+                                   "threshold_px": getattr(options, "robust_threshold_px", None),
+                                   "note": "sigma0 and chi2 are those of the robust cost"}}
+    extra.update(calibration_extra or {})
+
+    def calibration(name):
+        cal = result.to_calibration(name)
+        return replace(cal, extra={**cal.extra, **extra}) if extra else cal
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     eo = eo_in_crs(block, result)
     paths = [write_eo_csv(out / "eo.csv", eo["image_ids"], eo["xyz_crs"], eo["opk_deg"], eo["sigma_xyz_m"],
                           eo["sigma_opk_deg"])]
-    if len(result.mounts) == 1:
-        paths.append(write_calibration(out / "calibration.json", result.to_calibration()))
+    if camera is not None or len(result.mounts) == 1:
+        paths.append(write_calibration(out / "calibration.json", calibration(camera)))
     else:
         for m in result.mounts:
-            paths.append(write_calibration(out / f"calibration_{m.camera}.json", result.to_calibration(m.camera)))
-    summary = out / "summary.txt"
-    summary.write_text(summary_text(block, result) + "\n", encoding="utf-8")
-    paths.append(summary)
+            paths.append(write_calibration(out / f"calibration_{m.camera}.json", calibration(m.camera)))
+    if summary:
+        path = out / "summary.txt"
+        path.write_text(summary_text(block, result, status=status) + "\n", encoding="utf-8")
+        paths.append(path)
     return paths

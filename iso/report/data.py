@@ -14,7 +14,12 @@ Schema ``iso-report/1`` (every key present; values null or empty where not avail
 * ``bias``: {name: {``time_s``, ``bias_deg`` (K, 3), ``sigma_deg`` (K, 3) or null, ``flight``}} (body axes);
 * ``residuals``: {method: {factor type: {``unit``, ``n``, ``rms_normalized``, ``edges``, ``counts``}}};
 * ``flagged``: list of {``method``, ``kind``, ``image``, ``point``, ``normalized``, ``reason``};
-* ``notes``: list of strings (what is missing and why, skipped points, failures).
+* ``notes``: list of strings (what is missing and why, skipped points, failures);
+* ``adjustments`` (optional; absent in older reports): {method: :func:`adjustment_summary`} -- sigma0 (the robust
+  one with a kernel) and the plain chi2, the GNSS shifts and drifts with sigma, the data start, the warnings;
+* ``misfit`` (optional): {``status`` 'refused' | 'accepted', ``limit``, ``items`` [{``source``, ``method``,
+  ``sigma0``, ``diagnosis``}], ``advice``} when a sigma0 above the commands' limit was refused or accepted
+  (:func:`mark_misfit`).
 
 Angles are degrees; the boresight is also given in arcsec and mrad. Missing numbers are null, never NaN.
 """
@@ -142,12 +147,18 @@ def adjustment_extras(name: str, result, block) -> tuple[dict | None, dict | Non
         else:
             notes.append(f"{name}: cannot match the projection residuals to observations ({len(r_px)} residuals, "
                          f"{len(rows)} candidate observations); no projection histogram")
-    if arrays.get("attitude_deg") is not None and len(arrays["attitude_deg"]) == len(imgs):
-        normalized["INS attitude"] = np.asarray(arrays["attitude_deg"]) / imgs.sigma_attitude_deg
-        where["INS attitude"] = [(i, None) for i in imgs.ids]
-    if arrays.get("gnss_m") is not None and len(arrays["gnss_m"]) == len(imgs):
-        normalized["GNSS position"] = np.asarray(arrays["gnss_m"]) / imgs.sigma_position_m
-        where["GNSS position"] = [(i, None) for i in imgs.ids]
+    for key, kind, sigma in (("attitude_deg", "INS attitude", imgs.sigma_attitude_deg),
+                             ("gnss_m", "GNSS position", imgs.sigma_position_m)):
+        r = arrays.get(key)
+        if r is None:
+            continue
+        at = _record_rows(imgs, len(r))  # one per image, or one per exposure (a rig) at its first image
+        if at is None:
+            notes.append(f"{name}: cannot match the {kind} residuals to images or exposures ({len(r)} residuals, "
+                         f"{len(imgs)} images); no {kind} histogram")
+            continue
+        normalized[kind] = np.asarray(r) / np.asarray(sigma)[at]
+        where[kind] = [(i, None) for i in np.asarray(imgs.ids)[at]]
     r_gcp = arrays.get("gcp_m")
     if r_gcp is not None and len(r_gcp):
         gcp_ids = np.asarray(result.point_ids)[np.asarray(result.point_is_gcp, dtype=bool)]
@@ -172,6 +183,51 @@ def adjustment_extras(name: str, result, block) -> tuple[dict | None, dict | Non
         if diagnosis:
             notes.append(f"{name}: {diagnosis}")
     return bias, hist, flagged, notes
+
+
+def _record_rows(imgs, n: int):
+    """The image rows of ``n`` per-record residuals: every image, or each exposure's first image; None if neither."""
+    if n == len(imgs):
+        return np.arange(n)
+    rows = getattr(imgs, "exposure_rows", None)
+    if rows is not None and n == len(rows):
+        return np.asarray(rows)
+    return None
+
+
+def adjustment_summary(result) -> dict:
+    """What the report says about an adjustment's solve: sigma0 (the robust cost's with a kernel), chi2 and dof,
+    the kernel and the plain chi2 beside it, the GNSS shifts (and drifts) with sigma (``gnss_shift``: the record of
+    calibration.json), the data start (``start``: rounds, ray misfit before and after, the boresight the images
+    gave before the joint solve, GNSS minus GCPs; None with the 'prior' start) and the warnings."""
+    options = getattr(result, "options", None)
+    chi2_gaussian = (getattr(result, "extra", None) or {}).get("chi2_gaussian")
+    dof = int(result.dof)
+    shifts = getattr(result, "gnss_shifts", None)
+    return clean({
+        "sigma0": result.sigma0, "chi2": result.chi2, "dof": dof, "converged": result.converged,
+        "iterations": len(result.trace.iterations) if getattr(result, "trace", None) is not None else None,
+        "robust": getattr(options, "robust", None), "robust_threshold_px": getattr(options, "robust_threshold_px",
+                                                                                   None),
+        "chi2_gaussian": chi2_gaussian,
+        "sigma0_gaussian": float(np.sqrt(chi2_gaussian / dof)) if chi2_gaussian is not None and dof > 0 else None,
+        "a_posteriori": bool(getattr(result, "a_posteriori", False)),
+        "gnss_shift": shifts.as_dict() if shifts is not None else None,
+        "start_mode": getattr(options, "start", None), "start": getattr(result, "start", None),
+        "warnings": list(getattr(result, "warnings", ()) or ()),
+    })
+
+
+def mark_misfit(data: dict, status: str, items, advice: str) -> dict:
+    """Mark report data as refused (``status`` 'refused': the title says so and the summary opens with why) or as
+    an accepted misfit ('accepted'); ``items``: dicts with ``source``, ``method``, ``sigma0``, ``limit``,
+    ``diagnosis``. Returns ``data``."""
+    items = [clean(dict(i)) for i in items]
+    data["misfit"] = {"status": status, "limit": items[0].get("limit") if items else None, "items": items,
+                      "advice": advice}
+    if status == "refused" and not str(data["title"]).startswith("REFUSED"):
+        data["title"] = f"REFUSED: {data['title']}"
+    return data
 
 
 def comparison_report(comp, *, title: str | None = None) -> dict:
@@ -201,6 +257,8 @@ def comparison_report(comp, *, title: str | None = None) -> dict:
             if result is None:
                 continue
             b, h, f, notes = adjustment_extras(label, result, block)
+            if hasattr(result, "chi2"):
+                data["adjustments"][label] = adjustment_summary(result)
             if b is not None:
                 data["bias"][label] = clean({**b, "flight": flight})
             if h is not None:
@@ -241,14 +299,16 @@ def georef_report(block, calibration, eo, errors=None, *, reference=None, title:
     return data
 
 
-def calibration_report(block, calibration, adjustment=None, *, reference=None, title: str | None = None) -> dict:
+def calibration_report(block, calibration, adjustment=None, *, reference=None, adjustment_block=None,
+                       title: str | None = None) -> dict:
     """The report data of a calibration (``iso calibrate``, ``iso adjust``) on ``block``.
 
     Two methods: the a priori mount ('a-priori', the raw GNSS/INS attitude) and ``calibration``; per image the
     attitude of both (the INS records with that mount applied) and, if given, of ``reference`` = ``(name, R_c2l,
     C_l, valid)`` (the adjusted EO, or the direct method's resections: the paper's 'true value'), with each
     method's attitude error against it; the adjustment's bias states, residual histograms and flagged
-    observations when ``adjustment`` is given. If the project has check points, both methods measure them by
+    observations when ``adjustment`` is given (``adjustment_block``: the block it adjusted, when ``block`` is one
+    camera's part of it; default ``block``). If the project has check points, both methods measure them by
     direct georeferencing (multi-ray intersection; points seen by one image are listed as skipped).
     """
     from iso.checkpoints import check_point_errors, measure_points
@@ -276,7 +336,13 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, t
         if reference is not None:
             data["attitude_error_deg"][name] = clean(_attitude_error_deg(R_ref, valid, eo))
     if adjustment is not None:
-        b, h, f, notes = adjustment_extras(calibration.method, adjustment, block)
+        b, h, f, notes = adjustment_extras(calibration.method, adjustment, adjustment_block or block)
+        if hasattr(adjustment, "chi2"):
+            data["adjustments"][calibration.method] = adjustment_summary(adjustment)
+        if adjustment_block is not None and adjustment_block is not block:
+            data["notes"].append(f"camera {block.config.cameras[0].name!r}: its {len(block.images)} images of the "
+                                 f"{len(adjustment_block.images)} of the adjustment; the residuals, GNSS shifts "
+                                 "and warnings are those of the whole adjustment")
         if b is not None:
             data["bias"][calibration.method] = clean({**b, "flight": block.config.name})
         if h is not None:
@@ -326,7 +392,7 @@ def _skeleton(block, kind: str, title: str) -> dict:
                      "methods": {}},
         "attitude_error_deg": {},
         "check_points": clean({"ids": pts.ids[check].tolist(), "xy": _xy_crs(block, check)}),
-        "bias": {}, "residuals": {}, "flagged": [], "notes": [],
+        "bias": {}, "residuals": {}, "flagged": [], "notes": [], "adjustments": {},
     }
 
 

@@ -253,9 +253,39 @@ def residuals(data: dict) -> bytes | None:
     return _png(fig)
 
 
+def gnss_shift(data: dict) -> bytes | None:
+    """The GNSS shifts of each adjustment that estimated more than one (per strip), east/north/up with 1-sigma
+    error bars (m), one panel per component."""
+    series = [(name, a["gnss_shift"]) for name, a in (data.get("adjustments") or {}).items()
+              if a.get("gnss_shift") and len(a["gnss_shift"].get("units") or {}) > 1]
+    if not series:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(WIDTH_IN, 2.6))
+    units = list(dict.fromkeys(u for _, g in series for u in g["units"]))
+    for j, (name, g) in enumerate(series):
+        colour, marker = _style(name.split(" ")[0])
+        x = np.array([units.index(u) for u in g["units"]], dtype=float) + 0.15 * (j - (len(series) - 1) / 2)
+        v = _arr([rec["offset_m"] for rec in g["units"].values()]).reshape(-1, 3)
+        s = _arr([rec["sigma_m"] for rec in g["units"].values()]).reshape(-1, 3)
+        for k, ax in enumerate(axes):
+            ax.errorbar(x, v[:, k], yerr=s[:, k], fmt=marker, color=colour, capsize=2, ms=4, lw=0.8, label=name)
+    for k, ax in enumerate(axes):
+        ax.set_xticks(range(len(units)), units, rotation=30 if len(units) > 6 else 0, fontsize=7)
+        ax.set_title(("east", "north", "up")[k])
+        ax.set_xlabel("strip")
+        ax.set_ylabel("m")
+    if len(series) > 1:
+        axes[0].legend(fontsize=7)
+    fig.suptitle("GNSS shift per strip (GNSS minus adjusted, local ENU) with 1-sigma error bars")
+    fig.tight_layout()
+    return _png(fig)
+
+
 #: The figures in report order: (id, caption, function).
 FIGURES = (
     ("boresight", "Boresight per method, 1-sigma error bars (arcsec)", boresight),
+    ("gnss-shift", "GNSS shift per strip, 1-sigma error bars (m)", gnss_shift),
     ("rmse", "Check-point RMSE per method (m)", rmse),
     ("attitude-phi", "phi per image: original, corrected, reference (paper Figure 3)", lambda d: attitude(d, 0)),
     ("attitude-omega", "omega per image (paper Figure 4)", lambda d: attitude(d, 1)),

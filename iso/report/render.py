@@ -15,13 +15,14 @@ import html
 
 import numpy as np
 
-SECTIONS = (("summary", "Summary"), ("boresight", "Boresight"), ("lever-arm", "Lever arm"),
-            ("sigma0", "Sigma0 and convergence"), ("check-points", "Check points"),
+SECTIONS = (("summary", "Summary"), ("warnings", "Warnings"), ("boresight", "Boresight"), ("lever-arm", "Lever arm"),
+            ("gnss-shift", "GNSS shifts"), ("sigma0", "Sigma0 and convergence"),
+            ("start", "Starting values from the data"), ("check-points", "Check points"),
             ("attitude", "Attitude per image"), ("error-map", "Check-point error map"),
             ("bias", "Attitude bias over time"), ("residuals", "Residuals per factor type"),
             ("flagged", "Flagged observations"), ("notes", "Notes"))
 #: Which figures go in which section.
-SECTION_FIGURES = {"boresight": ("boresight",), "check-points": ("rmse",),
+SECTION_FIGURES = {"boresight": ("boresight",), "gnss-shift": ("gnss-shift",), "check-points": ("rmse",),
                    "attitude": ("attitude-phi", "attitude-omega", "attitude-kappa", "attitude-error"),
                    "error-map": ("error-map",), "bias": ("bias",), "residuals": ("residuals",)}
 
@@ -55,7 +56,7 @@ def tables(data: dict) -> dict[str, list[tuple[str, list[str], list[list[str]]]]
         ["calibration project", _f((data.get("calibration_project") or {}).get("name"))]]))
     out["summary"].append(("Methods", ["method", "description", "RMSE horizontal (m)", "RMSE up (m)",
                                        "RMSE 3D (m)", "status"],
-                           [[m["name"], m["label"], *_rmse_cells(m), _status(m)] for m in methods]))
+                           [[m["name"], m["label"], *_rmse_cells(m), _status(m, data)] for m in methods]))
     rows = []
     for name, c in cal:
         for k, angle in enumerate(("ax", "ay", "az")):
@@ -73,6 +74,8 @@ def tables(data: dict) -> dict[str, list[tuple[str, list[str], list[list[str]]]]
                               for n, c in cal]))
     out["sigma0"].append(("A-posteriori sigma0", ["method", "sigma0", "images", "converged"],
                           [[n, _f(c["sigma0"]), _f(c["n_images"]), _f(c["converged"])] for n, c in cal]))
+    adjustments = data.get("adjustments") or {}
+    _adjustment_tables(out, adjustments, data.get("misfit"))
     rows = []
     for m in methods:
         s = (m.get("check_points") or {}).get("stats") or {}
@@ -116,10 +119,87 @@ def tables(data: dict) -> dict[str, list[tuple[str, list[str], list[list[str]]]]
     return out
 
 
-def _status(m) -> str:
-    """'ok', or the start of the failure (the whole message is in the notes)."""
+def _adjustment_tables(out: dict, adjustments: dict, misfit: dict | None) -> None:
+    """The tables of the adjustments' solves: GNSS shifts and drifts, sigma0 with the robust kernel and the plain
+    chi2, the misfit refused or accepted, the data start."""
+    shifts, drifts = [], []
+    for name, a in adjustments.items():
+        g = a.get("gnss_shift") or {}
+        for unit, rec in (g.get("units") or {}).items():
+            o, s = rec.get("offset_m") or [None] * 3, rec.get("sigma_m") or [None] * 3
+            shifts.append([name, f"{g.get('mode')} {unit}" if g.get("mode") == "strip" else str(unit),
+                           _f(rec.get("t0_s"), ".1f"), *[_pm(o[k], s[k], ".4f") for k in range(3)]])
+            if rec.get("drift_m_per_s") is not None:
+                d, sd = rec["drift_m_per_s"], rec.get("sigma_drift_m_per_s") or [None] * 3
+                drifts.append([name, str(unit), *[_pm(d[k], sd[k], ".6f") for k in range(3)]])
+    out["gnss-shift"].append(("GNSS shifts: GNSS measured = true + shift (+ drift (t - t0)); local ENU at the "
+                              "project origin, m, ± 1 sigma", ["method", "unit", "t0 (s)", "east", "north", "up"],
+                              shifts))
+    out["gnss-shift"].append(("GNSS drifts (m/s, ± 1 sigma)", ["method", "unit", "east", "north", "up"], drifts))
+    rows = []
+    for name, a in adjustments.items():
+        kernel = "-" if not a.get("robust") else f"{a['robust']} at {_f(a.get('robust_threshold_px'), 'g')} px"
+        robust = " (robust cost)" if a.get("robust") else ""
+        rows.append([name, _f(a.get("sigma0")) + robust, _f(a.get("chi2"), ".1f"), _f(a.get("dof")), kernel,
+                     _f(a.get("chi2_gaussian"), ".1f"), _f(a.get("sigma0_gaussian")),
+                     "a posteriori (x sigma0^2)" if a.get("a_posteriori") else "declared sigmas",
+                     _f(a.get("iterations"))])
+    out["sigma0"].append(("Adjustment: sigma0 = sqrt(chi2 / dof); with a robust kernel, of the robust cost, the plain "
+                          "least-squares chi2 beside it", ["method", "sigma0", "chi2", "dof", "robust kernel",
+                                                           "plain chi2", "plain sigma0", "covariances",
+                                                           "iterations"], rows))
+    if misfit:
+        out["sigma0"].append((f"Misfit: sigma0 above {_f(misfit.get('limit'), 'g')} ({misfit.get('status')})",
+                              ["method", "sigma0", "status", "diagnosis"],
+                              [[_f(i.get("method")), _f(i.get("sigma0"), ".2f"), _f(misfit.get("status")),
+                                _f(i.get("diagnosis"))] for i in misfit.get("items") or []]))
+    rows, cams = [], []
+    for name, a in adjustments.items():
+        s = a.get("start")
+        if not s:
+            continue
+        m = s.get("ray_misfit_arcsec") or [None, None]
+        o = s.get("gnss_minus_gcps_m") or [None] * 3
+        so = s.get("gnss_minus_gcps_sigma_m") or [None] * 3
+        rows.append([name, _f(s.get("rounds")), _f(m[0], ".1f"), _f(m[1], ".1f"),
+                     *[_pm(o[k], so[k], ".3f") for k in range(3)], _f(s.get("gnss_minus_gcps_n"))])
+        for cam, b in (s.get("boresight_deg_from_images") or {}).items():
+            cams.append([name, cam, *[_f(v, "+.5f") for v in b]])
+    out["start"].append(("Data start: rounds of intersection and resection, median ray misfit before and after "
+                         "(arcsec), GNSS minus GCPs (m, ± 1 sigma; the GCPs intersected from the GNSS-held block)",
+                         ["method", "rounds", "misfit before", "misfit after", "GNSS - GCP east", "north", "up",
+                          "GCPs"], rows))
+    out["start"].append(("Boresight the images gave before the joint solve (paper convention, deg)",
+                         ["method", "camera", "ax", "ay", "az"], cams))
+
+
+def _warnings(data: dict) -> list[str]:
+    return [f"{name}: {w}" for name, a in (data.get("adjustments") or {}).items() for w in a.get("warnings") or []]
+
+
+def _misfit_banner(data: dict) -> str | None:
+    """The paragraph that opens the summary of a refused report, or of one whose misfit was accepted."""
+    m = data.get("misfit")
+    if not m:
+        return None
+    why = " ".join(f"{str(i.get('source'))[:1].upper()}{str(i.get('source'))[1:]}: {i.get('diagnosis')}"
+                   for i in m.get("items") or [])
+    if m.get("status") == "refused":
+        return (f"REFUSED: sigma0 above {_f(m.get('limit'), 'g')}, so no calibration.json and no eo.csv were "
+                f"written. {why} {m.get('advice') or ''}".strip())
+    return f"MISFIT ACCEPTED (sigma0 above {_f(m.get('limit'), 'g')}): {why} {m.get('advice') or ''}".strip()
+
+
+def _status(m, data: dict | None = None) -> str:
+    """'ok', 'refused' / 'misfit accepted' with sigma0, or the start of the failure (the whole message is in the
+    notes)."""
     f = m.get("failure")
     if not f:
+        misfit = (data or {}).get("misfit") or {}
+        for item in misfit.get("items") or []:
+            if item.get("method") == m.get("name"):
+                word = "REFUSED" if misfit.get("status") == "refused" else "misfit accepted"
+                return f"{word}: sigma0 {_f(item.get('sigma0'), '.2f')} > {_f(misfit.get('limit'), 'g')}"
         return "ok"
     return f if len(f) <= 90 else f[:87] + "..."
 
@@ -143,6 +223,15 @@ def _empty_message(sid: str, data: dict) -> str | None:
         return "No check point was measured."
     if sid == "notes" and not data["notes"]:
         return "None."
+    adjustments = data.get("adjustments") or {}
+    if sid == "warnings" and not _warnings(data):
+        return "None." if adjustments else "No adjustment in this result, so no warning of one."
+    if sid == "gnss-shift" and not any(a.get("gnss_shift") for a in adjustments.values()):
+        return ("No GNSS shift estimated (an adjustment estimates one with --gnss-shift block or strip)."
+                if adjustments else "No adjustment in this result, so no GNSS shift.")
+    if sid == "start" and not any(a.get("start") for a in adjustments.values()):
+        return ("The adjustment started from the GNSS/INS records and the a priori mount as they are "
+                "(start 'prior')." if adjustments else "No adjustment in this result.")
     return None
 
 
@@ -153,8 +242,11 @@ def markdown(data: dict, figures: dict[str, bytes], figure_dir: str = "figures")
     captions = {fid: cap for fid, cap, _ in FIGURES}
     t = tables(data)
     lines = [f"# {data['title']}", "", f"Made by {data['created_by']} ({data['kind']}).", ""]
+    banner = _misfit_banner(data)
     for sid, heading in SECTIONS:
         lines += [f"## {heading}", ""]
+        if sid == "summary" and banner:
+            lines += [f"> **{banner}**", ""]
         msg = _empty_message(sid, data)
         if msg:
             lines += [msg, ""]
@@ -169,6 +261,8 @@ def markdown(data: dict, figures: dict[str, bytes], figure_dir: str = "figures")
                 lines += [f"![{captions[fid]}]({figure_dir}/{fid}.png)", ""]
         if sid == "notes":
             lines += [f"- {n}" for n in data["notes"]] + [""]
+        if sid == "warnings" and _warnings(data):
+            lines += [f"- {w}" for w in _warnings(data)] + [""]
     return "\n".join(lines)
 
 
@@ -184,6 +278,9 @@ caption { text-align: left; font-weight: bold; padding-bottom: 3px; }
 figure { margin: 0.8em 0; page-break-inside: avoid; } figure img { max-width: 100%; }
 figcaption { font-size: 9pt; color: #333; }
 .empty { color: #555; font-style: italic; }
+.misfit { border: 2px solid #b00; background: #fee; padding: 0.5em 0.8em; font-weight: bold; }
+.misfit.accepted { border-color: #b60; background: #fff4e0; }
+.warning { color: #840; }
 @media print { body { margin: 0; max-width: none; } section { page-break-inside: auto; }
                table, figure { page-break-inside: avoid; } }
 """
@@ -224,8 +321,12 @@ def html_page(data: dict, figures: dict[str, bytes]) -> str:
              f'<body data-figures-expected="{len(figures)}">', f"<h1>{e(data['title'])}</h1>",
              f"<p>Made by {e(data['created_by'])} ({e(data['kind'])}).</p>",
              "<nav><ul>" + "".join(f'<li><a href="#{sid}">{e(h)}</a></li>' for sid, h in SECTIONS) + "</ul></nav>"]
+    banner = _misfit_banner(data)
     for sid, heading in SECTIONS:
         parts.append(f'<section id="{sid}"><h2>{e(heading)}</h2>')
+        if sid == "summary" and banner:
+            kind = "misfit" if data["misfit"].get("status") == "refused" else "misfit accepted"
+            parts.append(f'<p class="{kind}" id="misfit">{e(banner)}</p>')
         msg = _empty_message(sid, data)
         if msg:
             parts.append(f'<p class="empty">{e(msg)}</p>')
@@ -239,6 +340,8 @@ def html_page(data: dict, figures: dict[str, bytes]) -> str:
                              f'src="data:image/png;base64,{b64}"><figcaption>{e(captions[fid])}</figcaption></figure>')
         if sid == "notes" and data["notes"]:
             parts.append("<ul>" + "".join(f"<li>{e(n)}</li>" for n in data["notes"]) + "</ul>")
+        if sid == "warnings" and _warnings(data):
+            parts.append("<ul>" + "".join(f'<li class="warning">{e(w)}</li>' for w in _warnings(data)) + "</ul>")
         parts.append("</section>")
     parts += [f"<script>{SCRIPT}</script>", "</body></html>"]
     return "\n".join(parts)

@@ -70,31 +70,38 @@ def test_converges_and_nees_in_band_over_20_flights(grade, drift):
     assert lo < nees.mean() < hi, nees
 
 
-def _block_offset(seeds):
+def _block_offset(seeds, grade, within_3_sigma: bool = True):
+    """Per flight (boresight NEES, GNSS shift NEES) with a 10 m height offset estimated as a block shift."""
     out = []
     for seed in seeds:
-        settings, flight = hard_flight(seed, "navigation", "strip", ["gnss.offset_m=[0,0,10]"])
+        settings, flight = hard_flight(seed, grade, "strip", ["gnss.offset_m=[0,0,10]"])
         r, e, n = _calibrate(settings, flight, QUIET.with_(gnss_shift="block"))
         shift = r.gnss_shifts
         assert shift.mode == "block" and shift.names.tolist() == ["block"]
         # the simulated offset is east/north/up at each antenna; the estimate is in the local ENU frame at the
         # project origin: over a few km the two differ by well under a millimetre per metre
         err = shift.offset_m[0] - np.array([0.0, 0.0, 10.0])
-        assert np.all(np.abs(err) <= K_SIGMA * shift.sigma_m[0]), (seed, err, shift.sigma_m)
-        assert n < CHI2_3_999
-        out.append(n)
+        if within_3_sigma:
+            assert np.all(np.abs(err) <= K_SIGMA * shift.sigma_m[0]), (seed, err, shift.sigma_m)
+        n_shift = _nees(err, shift.cov_m2[0])
+        assert n < CHI2_3_999 and n_shift < CHI2_3_999, (seed, e, err)
+        out.append((n, n_shift))
     return np.array(out)
 
 
-def test_a_10_m_gnss_height_offset_is_estimated_as_a_block_shift():
-    _block_offset(DEFAULT_SEEDS)
+@pytest.mark.parametrize("grade, seeds", [("navigation", DEFAULT_SEEDS), ("mems", DEFAULT_SEEDS[:1])])
+def test_a_10_m_gnss_height_offset_is_estimated_as_a_block_shift(grade, seeds):
+    _block_offset(seeds, grade)
 
 
 @pytest.mark.slow
-def test_block_shift_over_20_flights():
-    nees = _block_offset(SLOW_SEEDS)
+@pytest.mark.parametrize("grade", ["navigation", "mems"])
+def test_block_shift_over_20_flights(grade):
+    """Boresight and shift NEES over 20 flights, each mean in the chi²(3) band (over 60 components one beyond 3
+    sigma is an ordinary draw: the single-flight tests above check each component)."""
+    nees = _block_offset(SLOW_SEEDS, grade, within_3_sigma=False)
     lo, hi = chi2_3_mean_band(len(nees))
-    assert lo < nees.mean() < hi, nees
+    assert np.all((lo < nees.mean(axis=0)) & (nees.mean(axis=0) < hi)), nees.mean(axis=0)
 
 
 @pytest.mark.parametrize("lever_arm_sigma_m", [0.3, 0.01])

@@ -17,6 +17,7 @@ import pytest
 
 from iso.compare import TruthRecord, compare_methods
 from iso.report import comparison_report, write_report
+from iso.report.data import mark_misfit
 from iso.report.render import SECTIONS
 from tests.unit.dg_synthetic import make_dg_flight
 
@@ -47,6 +48,14 @@ def _report(tmp_path):
                         "reason": "test"}]
     data["bias"]["iso"] = {"time_s": [0.0, 10.0, 20.0], "bias_deg": [[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]],
                            "sigma_deg": [[0.01] * 3] * 3}
+    # ... and an adjustment's solve: per-strip GNSS shifts (their figure), the data start, a warning, and a misfit
+    unit = {"t0_s": 0.0, "offset_m": [0.1, 0.0, 9.9], "sigma_m": [0.05, 0.05, 0.08]}
+    data["adjustments"] = {"iso": {"sigma0": 6.2, "chi2": 3844.0, "dof": 100, "robust": None, "chi2_gaussian": None,
+                                   "gnss_shift": {"mode": "strip", "units": {"1": unit, "2": unit}},
+                                   "start": {"rounds": 3, "ray_misfit_arcsec": [300.0, 20.0]},
+                                   "warnings": ["the GNSS positions disagree with the GCPs"]}}
+    mark_misfit(data, "refused", [{"source": "the ISO adjustment", "method": "iso", "sigma0": 6.2, "limit": 5.0,
+                                   "diagnosis": "mostly projection_gcp"}], "Rerun with --accept-misfit.")
     return write_report(tmp_path / "result", data)
 
 
@@ -77,7 +86,7 @@ def _png_pixels_vary(path) -> bool:
 def test_html_renders_with_every_section_and_figure(tmp_path):
     paths = _report(tmp_path)
     figures = [k.split(":", 1)[1] for k in paths if k.startswith("figure:")]
-    assert len(figures) == 9  # every figure of the report
+    assert len(figures) == 10  # every figure of the report
     result = _chromium(tmp_path, "--dump-dom", paths["html"].as_uri())
     assert result.returncode == 0, result.stderr[-2000:]
     dom = result.stdout
@@ -85,6 +94,7 @@ def test_html_renders_with_every_section_and_figure(tmp_path):
         assert f'<section id="{sid}">' in dom, f"section {sid} missing from the rendered page"
     for fid in figures:
         assert f'id="figure-{fid}"' in dom
+    assert 'id="misfit"' in dom and "REFUSED" in dom
     loaded = re.search(r'data-figures-loaded="(\d+)/(\d+)"', dom)
     assert loaded, "the page's load script did not run"
     assert loaded.group(1) == loaded.group(2) == str(len(figures)), "Chromium could not decode every figure"

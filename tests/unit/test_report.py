@@ -143,3 +143,104 @@ def test_adjustment_extras_normalise_and_flag():
     result.residual_arrays["projection_px"] = r_px[:-1]  # cannot be matched: said so, not guessed
     _, hist, _, notes = adjustment_extras("iso", result, blk)
     assert "projection (GCP)" not in hist and "cannot match" in notes[0]
+
+
+def _adjustment(mode="strip", robust="huber"):
+    """An adjustment result as the report reads it: GNSS shifts per strip with drifts, the data start, a warning,
+    a robust kernel with the plain chi2."""
+    from types import SimpleNamespace
+
+    from iso.adjust.options import AdjustOptions
+    from iso.adjust.result import GnssShiftEstimate
+
+    names = np.array(["1", "2", "3"] if mode == "strip" else ["block"], dtype=object)
+    u = len(names)
+    shifts = GnssShiftEstimate(mode, names, np.linspace(1000.0, 1200.0, u), np.tile([0.1, -0.2, 9.95], (u, 1)),
+                               np.tile(np.diag([0.03, 0.03, 0.05]) ** 2, (u, 1, 1)),
+                               np.tile([1e-3, 0.0, -2e-3], (u, 1)), np.tile(np.eye(3) * 1e-6, (u, 1, 1)))
+    start = {"method": "data", "rounds": 4, "ray_misfit_arcsec": [812.4, 175.8],
+             "boresight_deg_from_images": {"main": [-0.15, -0.25, 0.43]}, "gnss_minus_gcps_m": [-0.5, -0.2, 11.6],
+             "gnss_minus_gcps_sigma_m": [1.1, 0.5, 2.7], "gnss_minus_gcps_n": 45}
+    return SimpleNamespace(sigma0=1.02, chi2=1040.0, dof=1000, converged=True, a_posteriori=False,
+                           trace=SimpleNamespace(iterations=[1, 2, 3]), extra={"chi2_gaussian": 1900.0},
+                           options=AdjustOptions(robust=robust, quiet=True), gnss_shifts=shifts, start=start,
+                           warnings=("the GNSS positions disagree with the GCPs: up +9.9 m",))
+
+
+def test_report_shows_gnss_shifts_start_warnings_and_the_robust_chi2(tmp_path, comparison):
+    from iso.report.data import adjustment_summary
+
+    data = comparison_report(comparison)
+    data["adjustments"] = {"iso": adjustment_summary(_adjustment())}
+    a = data["adjustments"]["iso"]
+    assert a["sigma0_gaussian"] == pytest.approx(np.sqrt(1.9)) and a["robust"] == "huber"
+    assert a["gnss_shift"]["units"]["2"]["offset_m"] == [0.1, -0.2, 9.95]
+    paths = write_report(tmp_path, data)
+    md = paths["md"].read_text(encoding="utf-8")
+    shifts = md[md.index("## GNSS shifts"):md.index("## Sigma0")]
+    assert "| iso | strip 1 | 1000.0 | 0.1000 ± 0.0300 | -0.2000 ± 0.0300 | 9.9500 ± 0.0500 |" in shifts
+    assert "GNSS drifts" in shifts and "0.001000 ± 0.001000" in shifts
+    assert "figures/gnss-shift.png" in shifts
+    sigma0 = md[md.index("## Sigma0"):md.index("## Starting values")]
+    assert "1.02 (robust cost)" in sigma0 and "huber at 2 px" in sigma0 and "1900.0" in sigma0
+    start = md[md.index("## Starting values"):md.index("## Check points")]
+    assert "| iso | 4 | 812.4 | 175.8 |" in start and "11.600 ± 2.700" in start
+    assert "| iso | main | -0.15000 |" in start
+    warnings = md[md.index("## Warnings"):md.index("## Boresight")]
+    assert "iso: the GNSS positions disagree with the GCPs" in warnings
+    html = paths["html"].read_text(encoding="utf-8")
+    for sid in ("warnings", "gnss-shift", "start"):
+        assert f'<section id="{sid}">' in html
+    assert 'id="figure-gnss-shift"' in html
+    w, h = png_size(paths["figure:gnss-shift"].read_bytes())
+    assert w >= MIN_FIGURE_WIDTH_PX and h > 100
+    again = render_report(tmp_path, figures=False)["md"].read_text(encoding="utf-8")  # from report.json
+    assert "| iso | strip 1 | 1000.0 | 0.1000 ± 0.0300 |" in again and "iso: the GNSS positions disagree" in again
+
+
+def test_a_block_shift_has_no_figure_and_sections_without_data_say_so(tmp_path, comparison):
+    from iso.report.data import adjustment_summary
+
+    data = comparison_report(comparison)  # no adjustment: every new section says why it is empty
+    md = write_report(tmp_path / "none", data, figures=False)["md"].read_text(encoding="utf-8")
+    assert "No adjustment in this result, so no GNSS shift." in md and "no warning of one" in md
+    data["adjustments"] = {"iso": adjustment_summary(_adjustment("block", robust=None))}
+    data["adjustments"]["iso"]["warnings"] = []
+    data["adjustments"]["iso"]["start"] = None
+    from iso.report.figures import gnss_shift
+
+    assert gnss_shift(data) is None  # one block shift: the table says it all
+    md = write_report(tmp_path / "block", data, figures=False)["md"].read_text(encoding="utf-8")
+    assert "| iso | block | 1000.0 |" in md and "(start 'prior')" in md
+    assert md[md.index("## Warnings"):md.index("## Boresight")].count("None.") == 1
+
+
+def test_reports_written_before_these_sections_render(tmp_path, comparison):
+    data = comparison_report(comparison)
+    del data["adjustments"]  # an older report.json
+    write_report(tmp_path, data, figures=False)
+    paths = render_report(tmp_path, figures=False)
+    assert "## GNSS shifts" in paths["md"].read_text(encoding="utf-8")
+
+
+def test_a_refused_report_says_so_first(tmp_path, comparison):
+    from iso.report.data import mark_misfit
+
+    data = comparison_report(comparison)
+    item = {"source": "the ISO adjustment of 'x'", "method": "truth", "sigma0": 8.11, "limit": 5.0,
+            "diagnosis": "sigma0 8.11: mostly projection_gcp"}
+    mark_misfit(data, "refused", [item], "If the misfit is understood, rerun with --accept-misfit.")
+    assert data["title"].startswith("REFUSED: ")
+    paths = write_report(tmp_path, data, figures=False)
+    md = paths["md"].read_text(encoding="utf-8")
+    summary = md[md.index("## Summary"):md.index("**Project**")]
+    assert "REFUSED" in summary and "The ISO adjustment of 'x': sigma0 8.11: mostly projection_gcp" in summary
+    assert "--accept-misfit" in summary
+    assert "| truth |" in md and "REFUSED: sigma0 8.11 > 5 |" in md  # the method's status
+    assert "| truth | 8.11 | refused | sigma0 8.11: mostly projection_gcp |" in md
+    html = paths["html"].read_text(encoding="utf-8")
+    assert '<p class="misfit" id="misfit">REFUSED' in html
+    accepted = mark_misfit(comparison_report(comparison), "accepted", [item], "Written with --accept-misfit.")
+    md = write_report(tmp_path / "accepted", accepted, figures=False)["md"].read_text(encoding="utf-8")
+    assert not accepted["title"].startswith("REFUSED") and "MISFIT ACCEPTED" in md
+    assert "misfit accepted: sigma0 8.11 > 5" in md
