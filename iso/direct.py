@@ -406,8 +406,9 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
             f"{sum(s.n_gcps for s in res.skipped)} GCP measurement(s) (check points are never used), "
             f"{len(enough)} image(s) see >= {MIN_GCPS} GCPs" + (f" and every one was rejected ({reasons})" if enough
                                                                  else f" ({reasons})"))
-    imgs, M, gi = block.images, cfg.mount.R_c2b, cfg.gnss_ins
-    res = _gate_on_prior_boresight(res, imgs.R_b2l, M, cfg.mount)
+    mount = cfg.mount_of(cam_index) if hasattr(cfg, "mount_of") else cfg.mount  # this camera's own mount
+    imgs, M, gi = block.images, mount.R_c2b, cfg.gnss_ins
+    res = _gate_on_prior_boresight(res, imgs.R_b2l, M, mount)
     if len(res) == 0:
         from iso.resection import MIN_GCPS
 
@@ -429,7 +430,7 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
         ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
     small = boresight_small_angle(pairs, M, weighted=small_angle_weighted)
     rigorous = boresight_rigorous(pairs, M)
-    sigma_lever = cfg.mount.lever_arm_sigma_m
+    sigma_lever = mount.lever_arm_sigma_m
     estimate_lever = lever_arm == "estimate" or (lever_arm == "auto" and sigma_lever > 0)
     lever = None
     if estimate_lever:
@@ -441,9 +442,9 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
             gain_gcp=gain_c, cov_gcp=cov_c, ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
         lever_m, lever_cov, source = lever.lever_arm_m, lever.cov_m2, "estimated"
         if lever_arm == "auto":
-            lever_m, lever_cov = combine_with_prior(lever_m, lever_cov, cfg.mount.lever_arm_m, sigma_lever)
+            lever_m, lever_cov = combine_with_prior(lever_m, lever_cov, mount.lever_arm_m, sigma_lever)
             source = "combined"
     else:
-        lever_m, lever_cov, source = cfg.mount.lever_arm_m, cfg.mount.lever_arm_sigma_m ** 2 * np.eye(3), "mount"
+        lever_m, lever_cov, source = mount.lever_arm_m, mount.lever_arm_sigma_m ** 2 * np.eye(3), "mount"
     return DirectCalibration(camera, res, pairs, small, rigorous, estimator, lever, np.array(lever_m),
                              np.array(lever_cov), source)

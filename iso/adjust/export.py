@@ -198,8 +198,8 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     ``out_dir`` (created if needed). Returns the paths written.
 
     ``camera``: write that camera's calibration only, as calibration.json. ``calibration_extra``: keys added to every
-    calibration file (e.g. ``accepted_misfit``). With a robust kernel the files also say so (``robust_kernel``) and
-    carry the plain least-squares chi2 (``chi2_gaussian``) beside the robust cost's ``chi2`` and ``sigma0``.
+    calibration file (e.g. ``accepted_misfit``). (With a robust kernel :meth:`AdjustmentResult.to_calibration` says
+    so, ``robust_kernel``, with the plain least-squares ``chi2_gaussian`` beside the robust cost's chi2.)
     ``status``: a line of the summary (:func:`summary_text`). ``summary=False``: no summary.txt (a command that
     writes its own summary)."""
     from dataclasses import replace
@@ -207,15 +207,7 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
 
     from iso.project.results import write_calibration, write_eo_csv
 
-    extra = {}
-    chi2_gaussian = (getattr(result, "extra", None) or {}).get("chi2_gaussian")
-    if chi2_gaussian is not None:
-        options = getattr(result, "options", None)
-        extra = {"chi2_gaussian": float(chi2_gaussian),
-                 "robust_kernel": {"kernel": getattr(options, "robust", None),
-                                   "threshold_px": getattr(options, "robust_threshold_px", None),
-                                   "note": "sigma0 and chi2 are those of the robust cost"}}
-    extra.update(calibration_extra or {})
+    extra = dict(calibration_extra or {})
 
     def calibration(name):
         cal = result.to_calibration(name)

@@ -267,6 +267,12 @@ class AdjustmentResult:
                                                                         self.gnss_shifts.offset_m)}
         if self.warnings:
             extra["warnings"] = list(self.warnings)
+        if "chi2_gaussian" in self.extra:
+            extra["chi2_gaussian"] = self.extra["chi2_gaussian"]
+        if self.options is not None and getattr(self.options, "robust", None):
+            extra["robust_kernel"] = {"kernel": self.options.robust,
+                                      "threshold_px": self.options.robust_threshold_px,
+                                      "note": "sigma0 and chi2 are those of the robust cost"}
         if self.start is not None:
             extra["start"] = self.start
         return Calibration(method=self.method, boresight_deg=m.boresight_deg, boresight_cov_deg2=m.boresight_cov_deg2,
