@@ -54,21 +54,44 @@ def triangulate_rays(C_obs: np.ndarray, d_obs: np.ndarray, point: np.ndarray, n_
     return X, ok & ~behind
 
 
-def initial_state(block, layout) -> tuple[BlockState, list]:
-    """The initial :class:`~iso.adjust.values.BlockState` and the ids of tie points that could not be initialised."""
-    R_c2l, C_l = initial_poses(block, layout)
+def camera_rays(block, layout) -> np.ndarray:
+    """(M, 3) unit rays of the observations that enter (``layout.obs_rows``) in photogrammetric camera axes,
+    distortion undone: computed once, turned into the local frame by each start's rotations (``R_c2l r``)."""
     obs = block.observations
     rows = layout.obs_rows
-    img = obs.image_index[rows]
-    d = np.zeros((len(rows), 3))
+    cam = np.asarray(block.images.camera)[obs.image_index[rows]]
+    r = np.zeros((len(rows), 3))
     for c in layout.cameras:
-        sel = block.images.camera[img] == c
+        sel = cam == c
         if sel.any():
-            d[sel] = block.config.cameras[c].ray_l_from_pixel(R_c2l[img[sel]], obs.uv_px[rows[sel]])
-    X, ok = triangulate_rays(C_l[img], d, layout.obs_point, layout.n_points)
+            r[sel] = block.config.cameras[c].ray_l_from_pixel(np.eye(3), obs.uv_px[rows[sel]])
+    return r
+
+
+def undetermined(block, layout, R_c2l, C_l, rays) -> list:
+    """Ids of the tie points whose rays from the poses ``R_c2l``, ``C_l`` are nearly parallel or that lie behind
+    one of their cameras (:func:`triangulate_rays`): they cannot be adjusted from that start and are left out."""
+    img = block.observations.image_index[layout.obs_rows]
+    d = np.einsum("nij,nj->ni", np.asarray(R_c2l)[img], rays)
+    _, ok = triangulate_rays(np.asarray(C_l)[img], d, layout.obs_point, layout.n_points)
+    return layout.point_ids[~ok & ~layout.is_gcp].tolist()
+
+
+def initial_state(block, layout, rays=None, triangulate: bool = True) -> tuple[BlockState, list]:
+    """The initial :class:`~iso.adjust.values.BlockState` and the ids of tie points that could not be initialised.
+
+    ``rays``: :func:`camera_rays` if already computed. ``triangulate=False``: the tie points are left at the origin
+    (and none is reported): for a caller that intersects them itself (:func:`iso.adjust.start.data_start`)."""
+    R_c2l, C_l = initial_poses(block, layout)
+    X, dropped = np.zeros((layout.n_points, 3)), []
+    if triangulate:
+        rays = camera_rays(block, layout) if rays is None else rays
+        img = block.observations.image_index[layout.obs_rows]
+        d = np.einsum("nij,nj->ni", R_c2l[img], rays)
+        X, ok = triangulate_rays(C_l[img], d, layout.obs_point, layout.n_points)
+        dropped = layout.point_ids[~ok & ~layout.is_gcp].tolist()
     gcp = layout.is_gcp
     X[gcp] = block.points.xyz_l[layout.gcp_row[gcp]]
-    dropped = layout.point_ids[~ok & ~gcp].tolist()
     n_cam = len(block.config.cameras)
     boresight = np.stack([boresight_from_paper_deg(*layout.mounts[c].boresight_deg) if c in layout.mounts
                           else np.eye(3) for c in range(n_cam)])
@@ -78,19 +101,3 @@ def initial_state(block, layout) -> tuple[BlockState, list]:
                        cameras=tuple(block.config.cameras),
                        gnss_drift_m_per_s=np.zeros((layout.n_shift, 3)) if layout.gnss_drift else None)
     return state, dropped
-
-
-def undetermined_points(block, layout, state) -> list:
-    """Ids of the tie points whose rays from the poses of ``state`` are nearly parallel or that lie behind one of
-    their cameras (:func:`triangulate_rays`): they cannot be adjusted from this start and are left out."""
-    obs = block.observations
-    rows = layout.obs_rows
-    img = obs.image_index[rows]
-    d = np.zeros((len(rows), 3))
-    R_c2l = np.asarray(state.R_c2l)
-    for c in layout.cameras:
-        sel = block.images.camera[img] == c
-        if sel.any():
-            d[sel] = block.config.cameras[c].ray_l_from_pixel(R_c2l[img[sel]], obs.uv_px[rows[sel]])
-    _, ok = triangulate_rays(np.asarray(state.C_l)[img], d, layout.obs_point, layout.n_points)
-    return layout.point_ids[~ok & ~layout.is_gcp].tolist()

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from iso.adjust.graph import FACTOR_KINDS, build_graph
-from iso.adjust.init import initial_state, undetermined_points
+from iso.adjust.init import camera_rays, initial_state, undetermined
 from iso.adjust.layout import make_layout, mount_of
 from iso.adjust.marginals import (correlation, joint_covariance, key_dims, paper_jacobian_deg, pose_covariance_photo,
                                   recover_covariances, shared_keys)
@@ -239,12 +239,13 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     clock = _Clock()
     layout = make_layout(block, options, calibration)
     clock.lap("layout")
-    state0, dropped = initial_state(block, layout)
+    rays = camera_rays(block, layout)
+    state0, dropped = initial_state(block, layout, rays, triangulate=options.start != "data")
     start = None
     if options.start == "data":
-        start = data_start(block, layout, state0)
+        start = data_start(block, layout, state0, rays)
         state0 = _with_start_shift(start.state, layout, start.gnss_offset)
-        dropped = undetermined_points(block, layout, state0)
+        dropped = undetermined(block, layout, state0.R_c2l, state0.C_l, rays)
         if not options.quiet:
             print(f"iso adjust: {start.summary()}", file=sys.stderr)
     if dropped:

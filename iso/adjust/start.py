@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from iso.adjust.init import camera_rays
 from iso.adjust.layout import mounts_c2b
 from iso.errors import InputError
 from iso.rotations import exp_so3, log_so3, paper_deg_from_boresight
@@ -200,31 +201,27 @@ def _gnss_offset(block, layout, X: np.ndarray, n_views: np.ndarray) -> GnssOffse
                               tuple(layout.point_ids[gcp].tolist()))
 
 
-def _subset(point: np.ndarray, image: np.ndarray, is_gcp_obs: np.ndarray, n_points: int, n_images: int,
-            per_image: int) -> np.ndarray:
-    """Observations for the rounds: every GCP measurement and, per image, the measurements of at least
-    ``per_image`` tie points (those seen in most images first, so that the subset keeps the block connected) ->
-    mask over the observations. The rounds only need the geometry, not every measurement."""
+def _subset(point: np.ndarray, image: np.ndarray, is_gcp_obs: np.ndarray, n_points: int, per_image: int) -> np.ndarray:
+    """Observations for the rounds: every GCP measurement and, in each image, those of its ``per_image`` tie points
+    seen in most images (which keep the block connected), with all their other measurements -> mask over the
+    observations. The rounds only need the geometry, not every measurement."""
     views = np.bincount(point, minlength=n_points)
-    keep_point = np.zeros(n_points, dtype=bool)
-    count = np.zeros(n_images, dtype=np.int64)
-    order = np.argsort(point, kind="stable")
-    starts = np.searchsorted(point[order], np.arange(n_points + 1))
-    for j in np.argsort(-views, kind="stable").tolist():
-        imgs = image[order[starts[j]:starts[j + 1]]]
-        if len(imgs) and count[imgs].min() < per_image:
-            keep_point[j] = True
-            count[imgs] += 1
+    order = np.lexsort((-views[point], image))  # by image, then most-seen point first
+    first = np.searchsorted(image[order], image[order], side="left")
+    rank = np.empty(len(point), dtype=np.int64)
+    rank[order] = np.arange(len(point)) - first
+    keep_point = np.bincount(point, weights=rank < per_image, minlength=n_points) > 0
     return keep_point[point] | is_gcp_obs
 
 
-def data_start(block, layout, state) -> DataStart:
+def data_start(block, layout, state, rays=None) -> DataStart:
     """Starting values from the data (see the module docstring) -> :class:`DataStart` with the new state.
 
     ``state``: the :class:`~iso.adjust.values.BlockState` from the GNSS/INS and the a priori mount
     (:func:`iso.adjust.init.initial_state`); its centres, lever arms, biases and shifts are kept, its rotations,
-    ground points and estimated boresights replaced. InputError when the images put a boresight far outside its
-    a priori σ (a wrong nominal mount or attitude convention).
+    ground points and estimated boresights replaced. ``rays``: :func:`iso.adjust.init.camera_rays` if already
+    computed. InputError when the images put a boresight far outside its a priori σ (a wrong nominal mount or
+    attitude convention).
     """
     imgs, obs = block.images, block.observations
     all_rows, all_point = layout.obs_rows, layout.obs_point
@@ -233,15 +230,11 @@ def data_start(block, layout, state) -> DataStart:
     if len(all_rows) == 0:
         return DataStart(state, {}, 0, (0.0, 0.0), None)
     all_image = obs.image_index[all_rows]
-    # measured rays in photogrammetric camera axes (undistorted), once
-    all_r = np.zeros((len(all_rows), 3))
-    all_sigma = np.zeros(len(all_rows))
-    for c in layout.cameras:
-        sel = cam_of_image[all_image] == c
-        camera = block.config.cameras[c]
-        all_r[sel] = camera.ray_l_from_pixel(np.eye(3), obs.uv_px[all_rows[sel]])
-        all_sigma[sel] = obs.sigma_px[all_rows[sel]] / camera.focal_px
-    sub = _subset(all_point, all_image, layout.is_gcp[all_point], n_pts, n_img, SUBSET_PER_IMAGE)
+    # measured rays in photogrammetric camera axes (undistorted), once, and their angular σ
+    all_r = camera_rays(block, layout) if rays is None else rays
+    focal = np.array([c.focal_px for c in block.config.cameras])[cam_of_image[all_image]]
+    all_sigma = obs.sigma_px[all_rows] / focal
+    sub = _subset(all_point, all_image, layout.is_gcp[all_point], n_pts, SUBSET_PER_IMAGE)
     image, point, r, w_ray = all_image[sub], all_point[sub], all_r[sub], 1.0 / all_sigma[sub] ** 2
     n_views = np.bincount(all_point, minlength=n_pts)
     M = mounts_c2b(block.config)
@@ -252,6 +245,7 @@ def data_start(block, layout, state) -> DataStart:
     sigma_prior = np.radians(np.maximum(np.asarray(imgs.sigma_attitude_deg).max(axis=1), PRIOR_FLOOR_DEG))
     w_prior = 1.0 / sigma_prior ** 2
     cam_of_obs = cam_of_image[image]
+    RM_obs = (R_b2l @ M[cam_of_image])[image]  # INS attitude through the nominal mount, per observation
     noise = float(np.median(all_sigma))
     z_ref = float(np.median(block.points.xyz_l[:, 2])) if len(block.points) else float(np.median(C[:, 2])) - 100.0
     estimated = [c for c in layout.cameras if layout.estimates_boresight(c)]
@@ -280,7 +274,7 @@ def data_start(block, layout, state) -> DataStart:
             robust[np.einsum("ni,ni->n", v, d) <= 0.0] = 0.0  # a point behind the camera this round: no say
             # boresight step: with the INS attitudes as they are, the one rotation of each camera that turns all
             # its rays onto the directions to their points
-            u = np.einsum("nji,nj->ni", R_b2l[image] @ M[cam_of_obs], v)  # in nominal-mount camera axes
+            u = np.einsum("nji,nj->ni", RM_obs, v)  # in nominal-mount camera axes
             for c in estimated:
                 mine = cam_of_obs == c
                 B[c] = wahba(np.zeros(int(mine.sum()), np.int64), u[mine], r[mine], (robust * w_ray)[mine], 1,
