@@ -53,7 +53,7 @@ import numpy as np
 from iso.adjust.init import camera_rays
 from iso.adjust.layout import mounts_c2b
 from iso.errors import InputError
-from iso.rotations import exp_so3, log_so3, paper_deg_from_boresight
+from iso.rotations import paper_deg_from_boresight
 
 #: Relative weight of the height prior that holds a point with nearly parallel rays (fraction of its rays' mean
 #: information): it moves a point intersected by two rays 20 deg apart by about 4% of its height above the median
@@ -75,15 +75,15 @@ CONSISTENT_FINAL = 0.5
 PRIOR_FLOOR_DEG = 0.1
 #: A boresight the images put farther than this many a-priori σ from the a priori value is refused.
 MAX_PRIOR_SIGMAS = 5.0
-#: Karcher-mean iterations on SO(3): at most this many, until the update is below KARCHER_TOL_RAD.
-KARCHER_ITERATIONS = 20
-KARCHER_TOL_RAD = 1e-13
 
 
 @dataclass(frozen=True)
 class GnssOffsetEstimate:
     """The GNSS block's offset from the GCPs (local ENU, m): mean of intersected minus surveyed over ``n_gcps``
-    GCPs, its standard error ``sigma_m`` from their spread, and the ids used."""
+    GCPs, its standard error ``sigma_m`` from their spread, and the ids used. A start value: a common tilt of the
+    block that the rounds have not removed moves the intersected GCPs by the same amount for all of them and is not
+    in ``sigma_m`` (on a weak block of two short strips, a 10 m offset came out 17.7 +- 0.7 m); the adjustment's
+    own GNSS shift and residuals are the measurement."""
 
     offset_m: np.ndarray
     sigma_m: np.ndarray
@@ -119,23 +119,9 @@ class DataStart:
             parts.append(f"boresight of {name!r} from the images ({b[0]:+.4f}, {b[1]:+.4f}, {b[2]:+.4f}) deg")
         if self.gnss_offset is not None:
             o, s = self.gnss_offset.offset_m, self.gnss_offset.sigma_m
-            parts.append(f"GNSS minus GCPs ({o[0]:+.3f}, {o[1]:+.3f}, {o[2]:+.3f}) m ± ({s[0]:.3f}, {s[1]:.3f}, "
-                         f"{s[2]:.3f}) from {self.gnss_offset.n_gcps} GCPs")
+            parts.append(f"GNSS minus GCPs ({o[0]:+.3f}, {o[1]:+.3f}, {o[2]:+.3f}) m, spread/sqrt(n) ({s[0]:.3f}, "
+                         f"{s[1]:.3f}, {s[2]:.3f}) m, from {self.gnss_offset.n_gcps} GCPs (a start value)")
         return "; ".join(parts)
-
-
-def karcher_mean(R: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Weighted mean on SO(3) of rotations (N, 3, 3): ``M <- M Exp(mean_w Log(M^T R_i))``, from the first."""
-    R = np.asarray(R, dtype=float)
-    w = np.ones(len(R)) if weights is None else np.asarray(weights, dtype=float)
-    w = w / w.sum()
-    M = R[int(np.argmax(w))]
-    for _ in range(KARCHER_ITERATIONS):
-        step = np.einsum("n,ni->i", w, log_so3(M.T[None] @ R))
-        M = M @ exp_so3(step)
-        if np.linalg.norm(step) < KARCHER_TOL_RAD:
-            break
-    return M
 
 
 def wahba(image: np.ndarray, v: np.ndarray, r: np.ndarray, w: np.ndarray, n_images: int, R_prior: np.ndarray,

@@ -159,3 +159,15 @@ def test_robust_kernels_converge_on_one_percent_blunders(kernel):
     r, e, n = _calibrate(settings, flight, QUIET.with_(robust=kernel))
     assert n < CHI2_3_999, e
     assert 0.8 < r.sigma0 < 2.5  # the robust cost's sigma0: the down-weighted blunders barely count
+
+
+def test_tight_attitude_priors_against_degrees_of_boresight_do_not_freeze_the_solve():
+    """Without the data start (start='prior'): INS attitudes declared to 0.004 deg against a 2.5 deg boresight the
+    a priori value does not know. Marquardt-scaled damping keeps the solve moving; it converges to the same optimum
+    as from the data start."""
+    settings, flight = hard_flight(3, "navigation", "strip", ["ins.sigma_deg=[0.004,0.004,0.004]"])
+    assert np.abs(np.asarray(settings.mount.boresight_deg)).max() > 2.0
+    r_prior, e_prior, n_prior = _calibrate(settings, flight, QUIET.with_(start="prior"))
+    r_data, e_data, _ = _calibrate(settings, flight, QUIET)
+    assert n_prior < CHI2_3_999
+    assert np.abs(e_prior - e_data).max() < 0.01 * r_data.sigma_boresight_deg.min()  # the same minimum

@@ -9,7 +9,7 @@ import pytest
 from iso.adjust.init import initial_state
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
-from iso.adjust.start import data_start, intersect, karcher_mean, wahba
+from iso.adjust.start import data_start, intersect, wahba
 from iso.errors import InputError
 from iso.rotations import exp_so3, geodesic_angle_deg
 from iso.simulate import apply_overrides, preset, simulate
@@ -22,14 +22,6 @@ EXACT_M = 1e-6
 #: from an a priori error of up to 2.5 deg per axis, and the rays' median misfit down by this factor at least.
 START_BORESIGHT_DEG = 0.5
 MISFIT_REDUCTION = 3.0
-
-
-def test_karcher_mean_of_symmetric_perturbations_is_the_centre():
-    rng = np.random.default_rng(1)
-    centre = exp_so3(rng.normal(size=3))
-    w = rng.normal(0, 0.2, (20, 3))
-    R = np.concatenate([centre @ exp_so3(w), centre @ exp_so3(-w)])
-    assert geodesic_angle_deg(karcher_mean(R), centre) < np.degrees(EXACT_RAD)
 
 
 def test_wahba_turns_rays_onto_directions():
