@@ -13,7 +13,7 @@ On the evaluation flight (the production project if one is given, else the calib
 * ``truth``      -- (simulated projects only) direct georeferencing with the true boresight and lever arm: the
   best any calibration can do with these GNSS/INS records.
 
-Per method: the calibration (boresight +/- sigma), the check-point errors and statistics (:mod:`iso.checkpoints`),
+Per method: the calibration (boresight +/- sigma), the check-point errors and statistics (:mod:`iso.georef.checkpoints`),
 and the attitude error of every image against the reference (geodesic angle, and per Euler angle in the paper's
 phi-omega-kappa in the output CRS, as its Figures 3-5). The reference is the truth for a simulated project
 (``truth/images.csv``), else the block adjustment. A method that fails is reported with its reason, and the
@@ -60,7 +60,7 @@ def read_truth(folder, block) -> TruthRecord | None:
     """``folder/truth/`` of a simulated project, or None if there is none. Camera poses from ``truth/images.csv``
     (x, y, z and Western omega, phi, kappa in the output CRS and its axes at the centre)."""
     from iso.project.csvtable import read_csv_table
-    from iso.rotations import rot_from_opk_deg
+    from iso.geometry.rotations import rot_from_opk_deg
 
     tdir = Path(folder) / "truth"
     if not (tdir / "truth.toml").is_file() or not (tdir / "images.csv").is_file():
@@ -187,8 +187,8 @@ def eo_from_adjustment(block, result, method: str = "adjustment"):
 
 # -------------------------------------------------------------------------------------------------- compare
 def _evaluate(comp: Comparison, m: MethodResult, terrain) -> None:
-    from iso.checkpoints import check_point_errors, measure_points
-    from iso.rotations import geodesic_angle_deg
+    from iso.georef.checkpoints import check_point_errors, measure_points
+    from iso.geometry.rotations import geodesic_angle_deg
 
     blk = comp.block
     m.errors = check_point_errors(blk, measure_points(blk, m.eo, terrain=terrain), m.name)

@@ -69,7 +69,7 @@ class BAProblem:
 
     Poses: ``R_k2l`` (N, 3, 3) CV camera axes to local, centres ``C_l`` (N, 3). Points: ``X_l`` (P, 3), of which
     ``constant`` (P,) marks the GCPs. Observations: ``image_index``, ``point_index`` (M,), ``uv_px`` (M, 2),
-    one ``sigma_px``. ``camera``: the block's :class:`iso.camera.Camera` (k3 = 0).
+    one ``sigma_px``. ``camera``: the block's :class:`iso.geometry.camera.Camera` (k3 = 0).
     """
 
     camera: object
@@ -97,8 +97,8 @@ class BAProblem:
 
 def initial_poses(block) -> tuple[np.ndarray, np.ndarray]:
     """Camera poses from the reported GNSS/INS, the a priori boresight and lever arm -> (R_k2l, C_l)."""
-    from iso.frames import camera_centre_local
-    from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg
+    from iso.geometry.frames import camera_centre_local
+    from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg
 
     mount = block.config.mount
     B = boresight_from_paper_deg(*mount.boresight_deg)
@@ -110,7 +110,7 @@ def initial_poses(block) -> tuple[np.ndarray, np.ndarray]:
 
 def triangulate(camera, R_k2l, C_l, image_index, point_index, uv_px, n_points: int) -> np.ndarray:
     """Least-squares intersection of the rays of each point: ``sum (I - d d^T) (X - C) = 0`` -> (P, 3)."""
-    from iso.rotations import F_CV_PHOTO
+    from iso.geometry.rotations import F_CV_PHOTO
 
     R_c2l = R_k2l[image_index] @ F_CV_PHOTO
     d = camera.ray_l_from_pixel(R_c2l, uv_px)
@@ -177,10 +177,10 @@ def gtsam_ba(problem: BAProblem, *, rel_tol: float = REL_TOL, max_iterations: in
     """
     import gtsam
 
-    from iso.camera import pose3_from_photo
-    from iso.factors import projection_factors
-    from iso.keys import point_key, pose_key
-    from iso.rotations import F_CV_PHOTO
+    from iso.geometry.camera import pose3_from_photo
+    from iso.adjust.factors import projection_factors
+    from iso.adjust.keys import point_key, pose_key
+    from iso.geometry.rotations import F_CV_PHOTO
 
     t0 = time.perf_counter()
     graph = projection_factors(problem.image_index, problem.point_index, problem.uv_px, problem.sigma_px,

@@ -127,7 +127,7 @@ def iso_breakdown(block, *, rel_tol: float = REL_TOL) -> dict:
     from iso.adjust.layout import make_layout
     from iso.adjust.marginals import shared_keys
     from iso.adjust.values import values_from_state
-    from iso.keys import point_key, pose_key
+    from iso.adjust.keys import point_key, pose_key
 
     def timed(f):
         t = time.perf_counter()

@@ -26,9 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing iso
     sys.path.insert(0, str(ROOT))
 
-from iso.convert import apply_boresight, implied_boresight_deg  # noqa: E402
+from iso.geometry.convert import apply_boresight, implied_boresight_deg  # noqa: E402
 from iso.errors import InputError  # noqa: E402
-from iso.rotations import (  # noqa: E402
+from iso.geometry.rotations import (  # noqa: E402
     boresight_from_paper_deg, geodesic_angle_deg, pok_deg_from_rot, rot_from_pok_deg, wrap_deg,
 )
 

@@ -2,7 +2,7 @@
 
 Per image: the perspective centre in the output CRS (east/lon, north/lat, ellipsoidal height), and the Western
 omega-phi-kappa of the camera in the CRS's own local axes at the centre (grid E, N, Up for a projected CRS, ENU for
-a geographic one): ``R_c^g = R_crs2l(P)^T R_c^l`` (:meth:`iso.frames.LocalFrame.R_crs2l`, which carries the
+a geographic one): ``R_c^g = R_crs2l(P)^T R_c^l`` (:meth:`iso.geometry.frames.LocalFrame.R_crs2l`, which carries the
 meridian convergence and the Earth-curvature rotation). σ (if the pose covariances were computed): the centre's
 covariance rotated into those axes (m), and the angles' σ through the Jacobian of omega-phi-kappa with respect to
 a right perturbation in camera axes (central differences).
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from iso.rotations import exp_so3, opk_deg_from_rot, wrap_deg
+from iso.geometry.rotations import exp_so3, opk_deg_from_rot, wrap_deg
 
 _JAC_STEP_RAD = 1e-6
 

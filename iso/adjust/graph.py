@@ -3,8 +3,8 @@
 Each ``*_factors`` function takes the Block and its :class:`~iso.adjust.layout.Layout` and returns a list of
 factors (or a graph); :func:`build_graph` puts them together and records where each kind lies in the graph
 (:class:`FactorSpans`), so that residuals can be reported by kind. The factors themselves come from
-:mod:`iso.factors` (built-in GTSAM factors) and :mod:`iso.factors_ins` (the GNSS/INS CustomFactors); keys from
-:mod:`iso.keys`. Check points never enter; only the observations in ``layout.obs_rows`` do.
+:mod:`iso.adjust.factors` (built-in GTSAM factors) and :mod:`iso.adjust.factors_ins` (the GNSS/INS CustomFactors); keys from
+:mod:`iso.adjust.keys`. Check points never enter; only the observations in ``layout.obs_rows`` do.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError
-from iso.factors import (bias_prior, bias_random_walk, covariance_noise, diagonal_noise, gcp_prior, gnss_drift_prior,
+from iso.adjust.factors import (bias_prior, bias_random_walk, covariance_noise, diagonal_noise, gcp_prior, gnss_drift_prior,
                          gnss_shift_prior, projection_factors)
-from iso.factors_ins import gnss_position_factor, imu_attitude_factor, rig_factor
-from iso.keys import boresight_key, calibration_key, lever_arm_key
-from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation, log_so3, rot_from_angles_deg
+from iso.adjust.factors_ins import gnss_position_factor, imu_attitude_factor, rig_factor
+from iso.adjust.keys import boresight_key, calibration_key, lever_arm_key
+from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation, log_so3, rot_from_angles_deg
 from iso.adjust.layout import P_PAPER_TO_CV, mounts_c2b
 from iso.adjust.values import cal3ds2_from_camera, uses_ideal_pixels
 
@@ -105,7 +105,7 @@ def _checked_mounts(block) -> np.ndarray:
 
 def rig_factors(block, layout) -> list:
     """Per rig image that is not its exposure's reference, the rig constraint to the reference image
-    (:func:`iso.factors_ins.rig_factor`): the same body attitude and GNSS/INS reference point, through each
+    (:func:`iso.adjust.factors_ins.rig_factor`): the same body attitude and GNSS/INS reference point, through each
     camera's own mount, boresight and lever arm."""
     imgs, M = block.images, _checked_mounts(block)
     fixed = _fixed_boresights(layout)

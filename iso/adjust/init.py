@@ -16,7 +16,7 @@ import numpy as np
 
 from iso.adjust.layout import mounts_c2b
 from iso.adjust.values import BlockState
-from iso.rotations import boresight_from_paper_deg
+from iso.geometry.rotations import boresight_from_paper_deg
 
 #: Smallest intersection angle (deg) that gives a tie point a usable initial depth.
 MIN_RAY_ANGLE_DEG = 0.5

@@ -97,7 +97,7 @@ class Layout:
 
 
 def mount_of(config, camera: int):
-    """The nominal mount record of ``camera`` (:meth:`iso.block.ProjectConfig.mount_of`; the project's ``[mount]``
+    """The nominal mount record of ``camera`` (:meth:`iso.project.block.ProjectConfig.mount_of`; the project's ``[mount]``
     for a configuration without per-camera mounts)."""
     getter = getattr(config, "mount_of", None)
     return getter(camera) if getter is not None else config.mount
@@ -149,7 +149,7 @@ def _shift_units(block, mode: str | None, strip_names, strip_of_image):
 
 
 def _reference_rows(images) -> np.ndarray:
-    """(N,) each image's exposure's reference row (:attr:`iso.block.Images.exposure_rows`): itself without rigs."""
+    """(N,) each image's exposure's reference row (:attr:`iso.project.block.Images.exposure_rows`): itself without rigs."""
     exposure = getattr(images, "exposure", None)
     if exposure is None:
         return np.arange(len(images), dtype=np.int64)

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from iso.errors import NumericalError
-from iso.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
+from iso.adjust.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
                       lever_arm_key, parse_key)
-from iso.rotations import F_CV_PHOTO, exp_so3, paper_deg_from_boresight
+from iso.geometry.rotations import F_CV_PHOTO, exp_so3, paper_deg_from_boresight
 
 _JAC_STEP_RAD = 1e-6
 
@@ -42,7 +42,7 @@ def shared_keys(layout) -> list[int]:
     return keys
 
 
-#: Tangent dimension of each value type of :data:`iso.keys.KEY_FAMILIES`.
+#: Tangent dimension of each value type of :data:`iso.adjust.keys.KEY_FAMILIES`.
 _DIM = {"Pose3": 6, "Rot3": 3, "Point3": 3, "Vector": 3, "Cal3DS2": 9}
 
 

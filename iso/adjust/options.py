@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from iso.block import BIAS_MODELS
+from iso.project.block import BIAS_MODELS
 from iso.errors import InputError
 
 LEVER_ARM_MODES = ("auto", "estimate", "fixed")

@@ -23,9 +23,9 @@ from iso.adjust.solve import solve
 from iso.adjust.start import data_start
 from iso.adjust.values import state_from_values, values_from_state
 from iso.errors import InputError
-from iso.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
+from iso.adjust.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
                       lever_arm_key, parse_key, pose_key)
-from iso.rotations import F_CV_PHOTO, paper_deg_from_boresight
+from iso.geometry.rotations import F_CV_PHOTO, paper_deg_from_boresight
 
 #: Intrinsics reported with self-calibration: (fx, u0, v0) in the Cal3DS2 tangent (fx, fy, s, u0, v0, k1..p2).
 _INTRINSICS = [0, 3, 4]
@@ -228,7 +228,7 @@ def _prior_warnings(block, layout, state, start) -> list[str]:
 
 
 def adjust_block(block, calibration=None, options: AdjustOptions | None = None) -> AdjustmentResult:
-    """The integrated sensor orientation of ``block`` (:class:`iso.block.Block`) -> :class:`AdjustmentResult`.
+    """The integrated sensor orientation of ``block`` (:class:`iso.project.block.Block`) -> :class:`AdjustmentResult`.
 
     ``calibration``: None (the project's mount is the a priori boresight and lever arm), or a
     :class:`iso.project.results.Calibration` (or a mapping camera name -> Calibration) whose values and

@@ -1,7 +1,7 @@
 """Residuals of the adjusted block by factor type, their statistics, and the a-posteriori sigma0.
 
 Residuals are measured minus adjusted, in the units people read: image measurements in pixels (as the camera saw
-them, with distortion, through :meth:`iso.camera.Camera.project`), GNSS positions in m (local ENU), INS attitude
+them, with distortion, through :meth:`iso.geometry.camera.Camera.project`), GNSS positions in m (local ENU), INS attitude
 in deg (body axes), GCP coordinates in m (adjusted minus surveyed, local ENU). Each also normalised by its σ.
 
 sigma0 = sqrt(chi² / dof) with chi² the sum of squared whitened residuals of all factors (priors included) and
@@ -16,8 +16,8 @@ import numpy as np
 
 from iso.adjust.graph import FACTOR_KINDS, attitude_cov_body
 from iso.adjust.layout import mounts_c2b
-from iso.factors_ins import RIG_SIGMA_M, RIG_SIGMA_RAD, attitude_error, mount_cv, reference_point, rig_error
-from iso.rotations import F_CV_PHOTO
+from iso.adjust.factors_ins import RIG_SIGMA_M, RIG_SIGMA_RAD, attitude_error, mount_cv, reference_point, rig_error
+from iso.geometry.rotations import F_CV_PHOTO
 
 #: Rows per factor of each kind (per camera the calibration prior has 9 rows and the fy = fx factor one: 5 each).
 _ROWS = {"projection_gcp": 2, "projection_tie": 2, "attitude": 3, "gnss": 3, "gcp_prior": 3, "boresight_prior": 3,
@@ -95,7 +95,7 @@ def attitude_residuals(block, layout, state) -> np.ndarray:
 
 def rig_residuals(block, layout, state) -> np.ndarray:
     """(R, 6) per rig image that is not its exposure's reference: the disagreement with the reference image on the
-    body attitude (rad, body axes) and the GNSS/INS reference point (m), :func:`iso.factors_ins.rig_error`."""
+    body attitude (rad, body axes) and the GNSS/INS reference point (m), :func:`iso.adjust.factors_ins.rig_error`."""
     imgs, K, B_cv = _per_camera_mount(block, state)
     rows = np.flatnonzero(~layout.is_reference)
     out = np.empty((len(rows), 6))

@@ -46,10 +46,10 @@ at 100 m changes the covariance by ~1e-4 relative, far below the statistical unc
 When it fails (no convergence within ``max_iterations``, or no damped step lowers the error), the error says what
 the loop saw and, through ``explain``, which measurements carry the largest residuals.
 
-Why not :func:`iso.optimize.levenberg_marquardt`: it orders by unconstrained COLAMD and discards its factorisation,
+Why not :func:`iso.adjust.optimize.levenberg_marquardt`: it orders by unconstrained COLAMD and discards its factorisation,
 so the marginal would cost a second linearisation and elimination (about 13% of the solve at 1,600 images,
-measured). The trace uses its records (:class:`iso.optimize.LMIteration`, :class:`iso.optimize.LMTrace`). GTSAM's
-own optimiser is slow with Python CustomFactors (see :mod:`iso.optimize`).
+measured). The trace uses its records (:class:`iso.adjust.optimize.LMIteration`, :class:`iso.adjust.optimize.LMTrace`). GTSAM's
+own optimiser is slow with Python CustomFactors (see :mod:`iso.adjust.optimize`).
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.keys import check_graph_keys, describe_key
-from iso.optimize import LMIteration, LMTrace
+from iso.adjust.keys import check_graph_keys, describe_key
+from iso.adjust.optimize import LMIteration, LMTrace
 
 #: Marquardt-scaled damping below which the step is taken undamped (Gauss-Newton), and above which the loop gives up.
 LAMBDA_MIN = 1e-7
@@ -96,7 +96,7 @@ def check_keys(graph, values, factors=None) -> None:
     The sets of keys must agree (a missing key, or an unused variable); each factor in ``factors`` (indices, default
     all) must not list a key twice. The set comparison is one C++ call; the per-factor check is a Python loop, so
     callers that build factors whose keys are distinct by construction (projection factors: a pose and a point) can
-    leave those out. On a mismatch :func:`iso.keys.check_graph_keys` gives the detailed message.
+    leave those out. On a mismatch :func:`iso.adjust.keys.check_graph_keys` gives the detailed message.
     """
     graph_keys = {int(k) for k in graph.keyVector()}
     value_keys = {int(k) for k in values.keys()}

@@ -53,7 +53,7 @@ import numpy as np
 from iso.adjust.init import camera_rays
 from iso.adjust.layout import mounts_c2b
 from iso.errors import InputError
-from iso.rotations import paper_deg_from_boresight
+from iso.geometry.rotations import paper_deg_from_boresight
 
 #: Relative weight of the height prior that holds a point with nearly parallel rays (fraction of its rays' mean
 #: information): it moves a point intersected by two rays 20 deg apart by about 4% of its height above the median

@@ -3,10 +3,10 @@
 :class:`BlockState` holds every unknown of an ISO adjustment in the conventions of the rest of iso: camera
 rotations ``R_c2l`` (photogrammetric camera -> local), centres ``C_l``, ground points ``X_l`` (row j = point j of
 the :class:`~iso.adjust.layout.Layout`), per camera the boresight ``B`` (photogrammetric camera axes, ``R_c^l =
-R_b^l M B``), the lever arm (body axes, m) and the intrinsics (:class:`iso.camera.Camera`), the attitude-bias states
+R_b^l M B``), the lever arm (body axes, m) and the intrinsics (:class:`iso.geometry.camera.Camera`), the attitude-bias states
 (body axes, rad) and the per-strip GNSS shifts (local ENU, m).
 
-:func:`values_from_state` and :func:`state_from_values` convert both ways, through the keys of :mod:`iso.keys`
+:func:`values_from_state` and :func:`state_from_values` convert both ways, through the keys of :mod:`iso.adjust.keys`
 and only for what the layout estimates; everything else is carried over from a template state. In the graph the
 pose is CV-camera-to-local (``R_k2l = R_c2l F``) and the boresight ``F B F`` (CONVENTIONS.md §2d, §2f).
 """
@@ -17,11 +17,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from iso.camera import Camera, photo_from_pose3
+from iso.geometry.camera import Camera, photo_from_pose3
 from iso.errors import InputError
-from iso.keys import (bias_key, boresight_key, calibration_key, gnss_drift_key, gnss_shift_key, insert_value,
+from iso.adjust.keys import (bias_key, boresight_key, calibration_key, gnss_drift_key, gnss_shift_key, insert_value,
                       keys_of, lever_arm_key)
-from iso.rotations import F_CV_PHOTO, check_rotation
+from iso.geometry.rotations import F_CV_PHOTO, check_rotation
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ def uses_ideal_pixels(camera: Camera) -> bool:
 
 
 def cal3ds2_from_camera(camera: Camera):
-    """The ``gtsam.Cal3DS2`` the graph uses for ``camera`` (:meth:`iso.camera.Camera.calibration_for_graph`)."""
+    """The ``gtsam.Cal3DS2`` the graph uses for ``camera`` (:meth:`iso.geometry.camera.Camera.calibration_for_graph`)."""
     return camera.calibration_for_graph()[0]
 
 

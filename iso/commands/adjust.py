@@ -18,7 +18,7 @@ from pathlib import Path
 
 from iso.adjust.options import DEFAULT_DRIFT_SIGMA_M_PER_S, GNSS_SHIFT_MODES, LEVER_ARM_MODES, ROBUST_KERNELS, \
     START_MODES
-from iso.block import BIAS_MODELS
+from iso.project.block import BIAS_MODELS
 
 
 def _adder(parser, prefix: str):

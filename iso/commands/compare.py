@@ -185,8 +185,8 @@ def run(args) -> int:
             write_calibration(out / f"calibration_{m.name}.json", calibration)
         rows += m.errors.rows()
         if args.ply:
-            from iso.checkpoints import measure_points
-            from iso.export import export_ply
+            from iso.georef.checkpoints import measure_points
+            from iso.report.scene import export_ply
 
             export_ply(out / "ply" / m.name, evaluation, m.eo, measured=measure_points(evaluation, m.eo))
     if not refused:

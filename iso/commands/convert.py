@@ -5,7 +5,7 @@
     iso convert table IN.csv --from CONV --to CONV --position-crs CRS [--out-crs CRS]
                       [--mount ...] [--boresight AX AY AZ | --calibration FILE] --out OUT.csv
 
-The maths is in :mod:`iso.convert`; this module only parses, reads and writes.
+The maths is in :mod:`iso.geometry.convert`; this module only parses, reads and writes.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def _usage(parser) -> int:
 
 
 def _mount(args) -> np.ndarray:
-    from iso.rotations import R_C2B_NADIR, check_rotation
+    from iso.geometry.rotations import R_C2B_NADIR, check_rotation
 
     if args.mount is None:
         return R_C2B_NADIR
@@ -106,9 +106,9 @@ def _boresight(args):
 
 
 def run_angles(args) -> int:
-    from iso import frames
-    from iso.convert import convert_angles_deg
-    from iso.rotations import CONVENTION_COLUMNS
+    from iso.geometry import frames
+    from iso.geometry.convert import convert_angles_deg
+    from iso.geometry.rotations import CONVENTION_COLUMNS
 
     # body <-> camera depends on the CRS and the position; camera <-> camera (one --crs) and body <-> body do not
     body_side = (args.from_convention == "rph-ned") != (args.to_convention == "rph-ned")
@@ -128,7 +128,7 @@ def run_angles(args) -> int:
 
 
 def run_table(args) -> int:
-    from iso.convert import convert_table, read_attitude_table, write_attitude_table
+    from iso.geometry.convert import convert_table, read_attitude_table, write_attitude_table
 
     if args.out.resolve() == args.input.resolve():
         raise InputError("--out must differ from the input file (input files are never modified)",

@@ -29,9 +29,9 @@ def load_terrain(args, block):
     """The terrain of --terrain (or None), in the frame of ``block``."""
     if not getattr(args, "terrain", None):
         return None
-    from iso.dem import read_terrain
+    from iso.georef.dem import read_terrain
     from iso.errors import InputError
-    from iso.frames import parse_crs
+    from iso.geometry.frames import parse_crs
 
     if args.terrain_sigma_m < 0:
         raise InputError("must be >= 0", column="--terrain-sigma-m")
@@ -72,7 +72,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import sys
 
-    from iso.checkpoints import check_point_errors, measure_points
+    from iso.georef.checkpoints import check_point_errors, measure_points
     from iso.georef import georeference, write_eo
     from iso.project import load_project, read_calibration, write_check_points_csv
     from iso.report import georef_report, write_report
@@ -95,7 +95,7 @@ def run(args) -> int:
     write_report(out, georef_report(block, calibration, eo, errors, reference=reference),
                  figures=not args.no_figures)
     if args.ply:
-        from iso.export import export_ply
+        from iso.report.scene import export_ply
 
         export_ply(out / "ply", block, eo, measured=measured)
     print(f"georeferenced {len(eo)} images of {block.config.name!r} with the {calibration.method} calibration "

@@ -152,7 +152,7 @@ def camera_block(block, camera: str):
     of those images, the project's points, and that camera as the only one with its own mount as ``[mount]``, so
     that one-camera code applies its mount. Each image is its own exposure there (one image per exposure of one
     camera)."""
-    from iso.block import Images, Observations
+    from iso.project.block import Images, Observations
 
     cfg = block.config
     c = cfg.camera_index(camera)

@@ -13,7 +13,7 @@ The files (IGNF/Borea test data, block 23FD1305; ``data/ign-borea-23FD1305/READM
 * ``*Camera*.txt``: ``key = value`` lines ``Name, PPAx, PPAy, focal, width, height`` (pixels; no distortion).
 
 The shot height: undo the linear alteration, ``Z = (Z' + s z_nadir) / (1 + s)`` with ``s = k - 1`` (k the
-meridional scale of Lambert-93 at the shot, :func:`iso.geodesy.scale_factor`) and ``z_nadir`` the ground height
+meridional scale of Lambert-93 at the shot, :func:`iso.geometry.geodesy.scale_factor`) and ``z_nadir`` the ground height
 below the shot, then ``h = Z + N`` with N the RAF20 geoid undulation (PROJ ``vgridshift``, multiplier +1).
 
 What is written, and why so: the images (position EPSG:2154 with ellipsoidal h, attitude ``opk``, no lever arm,
@@ -128,8 +128,8 @@ def read_gcps(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def read_camera(path):
-    """A Borea camera file (``Name, PPAx, PPAy, focal, width, height``) -> :class:`iso.camera.Camera`."""
-    from iso.camera import Camera
+    """A Borea camera file (``Name, PPAx, PPAy, focal, width, height``) -> :class:`iso.geometry.camera.Camera`."""
+    from iso.geometry.camera import Camera
 
     path = Path(path)
     keys = {}
@@ -171,7 +171,7 @@ def ellipsoidal_height_m(xy_l93, altitude_corrected_m, geoid_path, *, z_nadir_m:
 
     ``linear_alteration=False`` skips the first step (h = Z' + N): only to show what it is worth.
     """
-    from iso.geodesy import geodetic_from_crs, scale_factor
+    from iso.geometry.geodesy import geodetic_from_crs, scale_factor
 
     xy = np.asarray(xy_l93, dtype=float).reshape(-1, 2)
     z = np.asarray(altitude_corrected_m, dtype=float).reshape(-1)

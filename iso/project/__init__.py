@@ -1,7 +1,7 @@
 """The project folder (FORMAT.md): read it into a Block, write a Block back, and the result files.
 
 * :func:`load_project` (``reader.py``) -- project.toml (``tomlconfig.py``) and the three CSVs (``csvtable.py``)
-  -> :class:`iso.block.Block` in the local frame; every violation an InputError naming file, line and column.
+  -> :class:`iso.project.block.Block` in the local frame; every violation an InputError naming file, line and column.
 * :func:`write_project` (``writer.py``) -- the inverse, in the configured CRSs and attitude convention.
 * ``results.py`` -- calibration.json, eo.csv, check_points.csv.
 """

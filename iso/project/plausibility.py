@@ -9,7 +9,7 @@ measured image rays; :func:`iso.project.reader.load_project` calls it last, so e
 
 Poses: ``R_c^l = R~_b^l M B0``, ``C = p~ + R~_b^l l0`` (:func:`apriori_poses`; the a priori mount of each camera,
 ``config.mount_of(c)`` where the configuration has it, else ``config.mount``). A measured ray is
-``d = R_c^l ray_c(u, v)`` (:meth:`iso.camera.Camera.ray_l_from_pixel`, distortion undone). Checked, in this order
+``d = R_c^l ray_c(u, v)`` (:meth:`iso.geometry.camera.Camera.ray_l_from_pixel`, distortion undone). Checked, in this order
 (thresholds: the module constants, in degrees and metres):
 
 1. **Attitudes in radians** (:func:`check_attitude_unit`). Only when every angle, read as radians, is in range
@@ -119,7 +119,7 @@ def _mount(config, c: int):
 def apriori_poses(block, R_b2l=None) -> tuple[np.ndarray, np.ndarray]:
     """(R_c2l (N, 3, 3), C_l (N, 3)) of every image from the GNSS/INS and the a priori mount of its camera:
     ``R_c^l = R_b^l M B0``, ``C = p + R_b^l l0``. ``R_b2l`` replaces ``images.R_b2l`` (another reading)."""
-    from iso.rotations import boresight_from_paper_deg
+    from iso.geometry.rotations import boresight_from_paper_deg
 
     cfg, imgs = block.config, block.images
     R_b2l = imgs.R_b2l if R_b2l is None else R_b2l
@@ -318,7 +318,7 @@ def _other_reading(block, angles_deg: np.ndarray) -> np.ndarray:
     """``R_b2l`` with the file's angles replaced by ``angles_deg``, through the reader's own chain: the part of
     ``R_b2l`` that does not depend on the angles (``R_n^l`` or ``R_crs^l``, and for opk/pok the nominal mount of
     the image's camera) is recovered as ``A = R_b2l M' R(angles)^T`` and kept."""
-    from iso.rotations import rot_from_angles_deg
+    from iso.geometry.rotations import rot_from_angles_deg
 
     cfg, imgs = block.config, block.images
     conv = cfg.gnss_ins.attitude
@@ -361,7 +361,7 @@ def _opposite_strips_in_radians(block) -> tuple[str, str] | None:
 def check_attitude_unit(block, measured: _Measured, surveyed_mask: np.ndarray) -> list[str]:
     """Step 1 of the module docstring: InputError on images.csv if the attitudes are radians; warnings."""
     from iso.project.reader import attitude_columns
-    from iso.rotations import geodesic_angle_deg
+    from iso.geometry.rotations import geodesic_angle_deg
 
     a = block.images.angles_deg
     if not np.all(np.abs(a) <= np.array([np.pi, np.pi / 2, 2 * np.pi])):
@@ -392,7 +392,7 @@ def check_attitude_unit(block, measured: _Measured, surveyed_mask: np.ndarray) -
 # -------------------------------------------------------------------------------------- 2. points and images
 def _alternatives(block) -> list[tuple[str, str, bool]]:
     """Obvious other readings of points.csv: (how to say it, CRS, x and y swapped)."""
-    from iso.geodesy import parse_crs
+    from iso.geometry.geodesy import parse_crs
 
     cfg, frame = block.config, block.frame
     declared = cfg.points_crs
@@ -420,7 +420,7 @@ def _alternatives(block) -> list[tuple[str, str, bool]]:
 def _local_of(block, crs: str, swap: bool, rows: np.ndarray):
     """Points ``rows`` of points.csv read in ``crs`` (x and y swapped if asked): (local xyz, ellipsoidal h), or
     None if pyproj cannot convert them."""
-    from iso.geodesy import geodetic_from_crs
+    from iso.geometry.geodesy import geodetic_from_crs
 
     xyz = block.points.xyz_crs[rows]
     if swap:
@@ -504,7 +504,7 @@ def _fit_offset(e, r, R_g, cam, n_cam: int, sigma_w: float, w_prior: np.ndarray)
     from the weighted normal matrix. (Weighting each intersection by its ray geometry made the standard error
     smaller than the scatter over simulated flights: the errors that remain are not the pixels'.)
     """
-    from iso.rotations import skew
+    from iso.geometry.rotations import skew
 
     G, p = len(e), 3 + 3 * n_cam
     A = np.zeros((G, 3, p))
@@ -531,7 +531,7 @@ def _fit_offset(e, r, R_g, cam, n_cam: int, sigma_w: float, w_prior: np.ndarray)
 def check_gnss_offset(block, measured: _Measured, far_rows: np.ndarray) -> list[str]:
     """Step 3 of the module docstring: warnings when the GNSS positions are offset from the surveyed points."""
     from iso.adjust.init import triangulate_rays
-    from iso.rotations import exp_so3
+    from iso.geometry.rotations import exp_so3
 
     keep = ~np.isin(measured.point, far_rows)
     if not keep.any():
@@ -591,7 +591,7 @@ def check_gnss_offset(block, measured: _Measured, far_rows: np.ndarray) -> list[
 
 # ---------------------------------------------------------------------------------------------- all of it
 def check_plausible(block) -> list[str]:
-    """Check ``block`` (:class:`iso.block.Block`) for input that cannot be right (module docstring).
+    """Check ``block`` (:class:`iso.project.block.Block`) for input that cannot be right (module docstring).
 
     Raises :class:`InputError` (naming the file) for what cannot be right: attitudes in radians, most surveyed
     points far from the images that measure them. Returns warnings (sentences) for what is probably wrong: a few

@@ -1,4 +1,4 @@
-"""Read a project folder (FORMAT.md) into a :class:`iso.block.Block` in the local frame.
+"""Read a project folder (FORMAT.md) into a :class:`iso.project.block.Block` in the local frame.
 
 What is checked, beyond the CSV rules of :mod:`iso.project.csvtable` and the schema of
 :mod:`iso.project.tomlconfig` (each an :class:`InputError` naming the file, the physical line and the column):
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.block import POINT_ROLES, Block, Images, Observations, Points, ProjectConfig
+from iso.project.block import POINT_ROLES, Block, Images, Observations, Points, ProjectConfig
 from iso.errors import InputError
 from iso.project.csvtable import CsvTable, read_csv_table
 from iso.project.tomlconfig import read_project_toml
@@ -64,7 +64,7 @@ EXPOSURE_BODY_ATOL_DEG = 1e-5
 
 
 def attitude_columns(config: ProjectConfig) -> tuple[str, str, str]:
-    from iso.rotations import CONVENTION_COLUMNS
+    from iso.geometry.rotations import CONVENTION_COLUMNS
 
     return CONVENTION_COLUMNS[config.gnss_ins.attitude]
 
@@ -81,7 +81,7 @@ def _xyz(table: CsvTable, default_sigma=None):
 
 def _geodetic(table: CsvTable, crs: str, xyz: np.ndarray):
     """Coordinates of the rows of ``table`` in ``crs`` -> WGS84 (lat, lon, h), errors at the first bad row."""
-    from iso.geodesy import geodetic_from_crs, parse_crs
+    from iso.geometry.geodesy import geodetic_from_crs, parse_crs
 
     if parse_crs(crs).is_geographic:
         table.check_range("x", xyz[:, 0], -180.0, 180.0, "longitude")
@@ -180,7 +180,7 @@ def _read_images(folder: Path, config: ProjectConfig, several_cameras: bool):
 
 
 def _local_frame(config: ProjectConfig, im: dict):
-    from iso.frames import LocalFrame
+    from iso.geometry.frames import LocalFrame
 
     if config.origin == "auto":
         return LocalFrame.auto(im["lat"], im["lon"], im["h"])
@@ -188,7 +188,7 @@ def _local_frame(config: ProjectConfig, im: dict):
 
 
 def _body_rotations(config: ProjectConfig, frame, im: dict) -> np.ndarray:
-    from iso.rotations import rot_from_angles_deg, rot_from_rph_deg
+    from iso.geometry.rotations import rot_from_angles_deg, rot_from_rph_deg
 
     a = im["angles_deg"]
     if config.gnss_ins.attitude == "rph-ned":
@@ -223,7 +223,7 @@ def _check_exposures(table: CsvTable, config: ProjectConfig, im: dict, position_
                      R_b2l: np.ndarray) -> None:
     """The images of one exposure are one GNSS/INS record (module docstring): error at the first row that is not.
     (One image per camera and exposure is checked before, by :func:`_check_one_image_per_camera`.)"""
-    from iso.rotations import geodesic_angle_deg
+    from iso.geometry.rotations import geodesic_angle_deg
 
     exposure = im["exposure"]
     n = len(exposure)

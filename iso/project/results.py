@@ -99,7 +99,7 @@ class Calibration:
     @property
     def boresight_R(self) -> np.ndarray:
         """The boresight rotation B (camera axes), exactly: ``Ry_cn(ay) Rx(ax) Rz(az)``."""
-        from iso.rotations import boresight_from_paper_deg
+        from iso.geometry.rotations import boresight_from_paper_deg
 
         return boresight_from_paper_deg(*self.boresight_deg)
 

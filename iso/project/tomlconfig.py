@@ -4,7 +4,7 @@ Schema (every other key or table is an error; every error names the file, the ke
 
 * ``format`` (required) = "iso-project/1"; ``name`` (default: the folder's name).
 * ``[frame]``: ``origin`` "auto" (default) or [lat_deg, lon_deg, h_m]; ``output_crs`` (default: the points' CRS).
-* ``[camera]`` or ``[[cameras]]`` (exactly one of them; required): see :meth:`iso.camera.Camera.from_toml_table`.
+* ``[camera]`` or ``[[cameras]]`` (exactly one of them; required): see :meth:`iso.geometry.camera.Camera.from_toml_table`.
   With ``[[cameras]]`` every camera needs a ``name`` and images.csv a ``camera`` column.
 * ``[mount]``: ``nominal`` (3x3 rotation R_c^b, default the nadir mount ``R_C2B_NADIR``), ``lever_arm_m``
   (default [0, 0, 0]), ``lever_arm_sigma_m`` (0.01), ``boresight_deg`` ([0, 0, 0]), ``boresight_sigma_deg`` (3.0).
@@ -14,7 +14,7 @@ Schema (every other key or table is an error; every error names the file, the ke
   is ``[mount]``).
 * ``[gnss_ins]`` (required): ``position_crs`` and ``attitude`` (both required: a wrong guess would be silent);
   ``position_sigma_m``, ``attitude_sigma_deg``, ``attitude_bias``, ``attitude_bias_sigma_deg``,
-  ``attitude_bias_walk_deg_per_sqrt_s`` with the defaults of :class:`iso.block.GnssInsSettings`.
+  ``attitude_bias_walk_deg_per_sqrt_s`` with the defaults of :class:`iso.project.block.GnssInsSettings`.
 * ``[points]`` (required): ``crs`` (required), ``height`` (only "ellipsoidal", the default).
 * ``[observations]``: ``sigma_px`` (0.5).
 
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.block import ATTITUDE_CONVENTIONS, BIAS_MODELS, GnssInsSettings, Mount, ProjectConfig
+from iso.project.block import ATTITUDE_CONVENTIONS, BIAS_MODELS, GnssInsSettings, Mount, ProjectConfig
 from iso.errors import InputError
 from iso.textio import read_text
 
@@ -175,7 +175,7 @@ class _Checker:
         text = self.value(table, prefix, key, "str", default)
         if text is None:
             return None
-        from iso.geodesy import crs_from_geodetic, parse_crs
+        from iso.geometry.geodesy import crs_from_geodetic, parse_crs
 
         path = f"{prefix}.{key}"
         try:
@@ -188,7 +188,7 @@ class _Checker:
 
 
 def _cameras(check: _Checker, data: dict):
-    from iso.camera import Camera
+    from iso.geometry.camera import Camera
 
     if "camera" in data and "cameras" in data:
         raise check.error("give either [camera] or [[cameras]], not both", "cameras")
@@ -229,7 +229,7 @@ def _cameras(check: _Checker, data: dict):
 
 def _mount(check: _Checker, table: dict, prefix: str, base: Mount | None) -> Mount:
     """A [mount] table (``base`` None: its keys over the defaults) or a [cameras.mount] table (over ``base``)."""
-    from iso.rotations import R_C2B_NADIR
+    from iso.geometry.rotations import R_C2B_NADIR
 
     def get(key, kind, default):
         return check.value(table, prefix, key, kind, default if base is None else getattr(base, key))

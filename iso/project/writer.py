@@ -1,4 +1,4 @@
-"""Write a :class:`iso.block.Block` as a project folder (FORMAT.md), the inverse of :func:`load_project`.
+"""Write a :class:`iso.project.block.Block` as a project folder (FORMAT.md), the inverse of :func:`load_project`.
 
 Coordinates and angles are written in the block's configured CRSs and attitude convention, converted back from
 the local frame: ``position_l`` and ``R_b2l`` of the images and ``xyz_l`` of the points are what is written
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.block import Block, ProjectConfig
+from iso.project.block import Block, ProjectConfig
 from iso.errors import InputError
 from iso.project.csvtable import write_csv
 from iso.project.reader import SIGMA_XYZ, XYZ, attitude_columns, exposures_from_times
@@ -61,7 +61,7 @@ def _origin_to_write(block: Block):
     config = block.config
     if config.origin != "auto":
         return list(config.origin)
-    from iso.frames import LocalFrame
+    from iso.geometry.frames import LocalFrame
 
     lat, lon, h = block.frame.geodetic_from_local(block.images.position_l)
     auto = LocalFrame.auto(lat, lon, h)
@@ -111,8 +111,8 @@ def _sigma_columns(names, values: np.ndarray, defaults) -> tuple[list[str], list
 
 
 def _image_table(block: Block) -> tuple[list[str], list[list[str]]]:
-    from iso.frames import crs_from_geodetic
-    from iso.rotations import angles_deg_from_rot, rph_deg_from_rot
+    from iso.geometry.frames import crs_from_geodetic
+    from iso.geometry.rotations import angles_deg_from_rot, rph_deg_from_rot
 
     config, images, frame = block.config, block.images, block.frame
     crs, convention = config.gnss_ins.position_crs, config.gnss_ins.attitude
@@ -148,7 +148,7 @@ def _image_table(block: Block) -> tuple[list[str], list[list[str]]]:
 
 
 def _points_table(block: Block) -> tuple[list[str], list[list[str]]]:
-    from iso.frames import crs_from_geodetic
+    from iso.geometry.frames import crs_from_geodetic
 
     points = block.points
     if len(points):

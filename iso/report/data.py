@@ -311,7 +311,7 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, a
     camera's part of it; default ``block``). If the project has check points, both methods measure them by
     direct georeferencing (multi-ray intersection; points seen by one image are listed as skipped).
     """
-    from iso.checkpoints import check_point_errors, measure_points
+    from iso.georef.checkpoints import check_point_errors, measure_points
     from iso.georef import calibration_from_mount, georeference
 
     data = _skeleton(block, "calibration", title or f"Calibration on {block.config.name}")
@@ -364,7 +364,7 @@ def image_reference(block, name: str, index, R_c2l, C_l) -> tuple:
 
 def _attitude_error_deg(R_ref, valid, eo) -> np.ndarray:
     """(N,) geodesic angle between the reference and the EO's attitude; NaN where either is missing."""
-    from iso.rotations import geodesic_angle_deg
+    from iso.geometry.rotations import geodesic_angle_deg
 
     err = np.full(len(eo), np.nan)
     ok = np.asarray(valid, dtype=bool) & np.asarray(eo.valid, dtype=bool)

@@ -5,14 +5,14 @@ The physics (DESIGN.md "The two GNSS/INS factors", CONVENTIONS.md §2):
 * True body attitude ``R_b^l = R_n^l(P) R_b^n(roll, pitch, heading)``: level in NED at the aircraft, heading =
   planned track + crab + wander, pitch = cruise pitch + wander. True camera ``R_c^l = R_b^l M B`` (M the
   nominal mount, B the true boresight, exact, paper convention), centre C on the planned line + wander.
-* GNSS/INS reference point ``X_A = C - R_b^l l`` (l the lever arm in body axes; :func:`iso.frames.
+* GNSS/INS reference point ``X_A = C - R_b^l l`` (l the lever arm in body axes; :func:`iso.geometry.frames.
   reference_point_local`); reported ``X_A + R_enu^l(P) e`` with e the GNSS error (east, north, up at P).
 * INS reports ``R~_b^l = R_b^l Exp(g + n)`` (g the attitude bias, n white noise, body axes), or with
   ``ins.error_form = "euler"`` roll/pitch/heading + g + n (:func:`iso.simulate.sensors.reported_attitude`); the
   project writer turns it into roll/pitch/heading in NED at the reported position (or ω-φ-κ through M).
 * A rig (``rig.cameras``): one body trajectory and one GNSS/INS record per exposure; camera c has its own mount
   M_c, boresight B_c and lever arm l_c: ``R_c^l = R_b^l M_c B_c``, ``C_c = X_A + R_b^l l_c``
-  (:func:`iso.frames.camera_centre_local`), with X_A from the first camera, whose centre flies the plan. Every
+  (:func:`iso.geometry.frames.camera_centre_local`), with X_A from the first camera, whose centre flies the plan. Every
   camera sees the same terrain and points (a tie point seen by two cameras is one point). The Block has one
   images row per (exposure, camera), exposure-major, ids ``<exposure>_<camera name>``, the exposure's GNSS/INS
   record repeated on its rows.
@@ -31,11 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iso.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
-from iso.camera import Camera
+from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
+from iso.geometry.camera import Camera
 from iso.errors import InputError
-from iso.frames import LocalFrame, camera_centre_local, reference_point_local
-from iso.rotations import angles_deg_from_rot, boresight_from_paper_deg, rot_from_rph_deg
+from iso.geometry.frames import LocalFrame, camera_centre_local, reference_point_local
+from iso.geometry.rotations import angles_deg_from_rot, boresight_from_paper_deg, rot_from_rph_deg
 from iso.simulate import sensors
 from iso.simulate.plan import (FlightPlan, curvature_drop_m, footprint_per_height, make_plan, mount_matrix,
                                wind_vector_en)

@@ -108,7 +108,7 @@ def reported_attitude(R_b2l: np.ndarray, R_n2l: np.ndarray | None, errors: Attit
     the true ones (in that frame) by exactly the drawn errors. To first order at level flight, both forms are the
     same rotation.
     """
-    from iso.rotations import exp_so3, rot_from_rph_deg, rph_deg_from_rot
+    from iso.geometry.rotations import exp_so3, rot_from_rph_deg, rph_deg_from_rot
 
     if errors.form == "body":
         return R_b2l @ exp_so3(errors.total_rad)

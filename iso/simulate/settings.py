@@ -74,7 +74,7 @@ def _mount_name(v):
 
 
 def _crs(v):
-    from iso.frames import parse_crs
+    from iso.geometry.frames import parse_crs
 
     try:
         parse_crs(v)
@@ -198,7 +198,7 @@ class DynamicsSettings(_Section):
 @dataclass(frozen=True)
 class CameraSettings(_Section):
     """The camera: frame in pixels, focal length and pixel pitch in mm, principal point offset from the image
-    centre in pixels, Brown/OpenCV distortion (:class:`iso.camera.Camera`)."""
+    centre in pixels, Brown/OpenCV distortion (:class:`iso.geometry.camera.Camera`)."""
 
     _KEY = "camera"
     width_px: int = 7216

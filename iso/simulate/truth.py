@@ -39,7 +39,7 @@ import tomllib
 from iso.errors import InputError
 from iso.project import write_project
 from iso.project.csvtable import write_csv
-from iso.rotations import check_rotation, opk_deg_from_rot
+from iso.geometry.rotations import check_rotation, opk_deg_from_rot
 from iso.simulate.flight import CameraTruth, SimulatedFlight
 from iso.simulate.terrain import write_ply
 

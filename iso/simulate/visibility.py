@@ -1,7 +1,7 @@
 """Which images see which ground points, and where: the simulated measurements before noise.
 
 A point is measured in an image when it lies in front of the camera and its projection (with distortion, by
-:meth:`iso.camera.Camera.project`) falls at least ``margin_px`` inside the image edge. Its ideal (distortion-free)
+:meth:`iso.geometry.camera.Camera.project`) falls at least ``margin_px`` inside the image edge. Its ideal (distortion-free)
 projection must also lie within :data:`IDEAL_LIMIT` image half-sizes of the centre, so that a polynomial lens
 model far outside its field of view cannot fold a distant point back into the image. Occlusion by the terrain
 is not modelled (gentle terrain seen from above).
@@ -17,7 +17,7 @@ import dataclasses
 
 import numpy as np
 
-from iso.camera import Camera
+from iso.geometry.camera import Camera
 from iso.errors import NumericalError
 
 #: Ideal projections farther than this many image half-sizes from the principal point are not measured.

@@ -88,7 +88,7 @@ def test_iso_starts_where_the_baseline_starts(flight, problem):
         pytest.skip("iso.adjust.calibrate_iso not there yet")
     from iso.adjust.init import initial_state
     from iso.adjust.layout import make_layout
-    from iso.rotations import F_CV_PHOTO
+    from iso.geometry.rotations import F_CV_PHOTO
 
     layout = make_layout(flight.block, adjust.AdjustOptions())
     state, dropped = initial_state(flight.block, layout)

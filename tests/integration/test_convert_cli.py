@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iso import rotations as rot
+from iso.geometry import rotations as rot
 from iso.cli import main
 from tests.conftest import read_vectors
 from tests.tolerances import ANGLE_ATOL_DEG, COORD_ATOL_M

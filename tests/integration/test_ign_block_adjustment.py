@@ -17,7 +17,7 @@ from iso.adjust import AdjustOptions, adjust_block
 from iso.cli import main
 from iso.importers.ign import write_ign_project
 from iso.project import load_project
-from iso.rotations import geodesic_angle_deg
+from iso.geometry.rotations import geodesic_angle_deg
 from tests.unit.test_import_ign import producer_tie_reprojection
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "ign-borea-23FD1305"

@@ -76,7 +76,7 @@ MEAN_ROTVEC_ATOL_DEG = 0.005
 
 
 def test_least_squares_boresight_from_the_ten_pairs(result):
-    from iso.rotations import log_so3, rot_from_pok_deg
+    from iso.geometry.rotations import log_so3, rot_from_pok_deg
 
     table1 = np.loadtxt(ROOT / "data" / "paper" / "table1.csv", delimiter=",", skiprows=1, usecols=(1, 2, 3))
     table2 = np.loadtxt(ROOT / "data" / "paper" / "table2.csv", delimiter=",", skiprows=1, usecols=(4, 5, 6))

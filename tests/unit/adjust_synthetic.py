@@ -7,7 +7,7 @@ nadir mount, GCPs and check points on a jittered grid, tie points spread uniform
 * INS: ``R~_b^l = R_b^l Exp(g(t) + n)``, n white in body axes (σ per axis), g a random walk in time from
   ``N(0, bias_start_sigma)`` with strength q, plus an optional constant offset per strip;
 * GNSS: the reference point ``X_A`` + white noise + an optional constant shift per strip;
-* pixels: projected through :meth:`iso.camera.Camera.project` + Gaussian noise; survey: truth + Gaussian noise.
+* pixels: projected through :meth:`iso.geometry.camera.Camera.project` + Gaussian noise; survey: truth + Gaussian noise.
 
 With every optional error at 0 the stochastic model of :func:`iso.adjust.adjust_block` with ``attitude_noise =
 'body'`` matches the simulation exactly.
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iso.camera import Camera
-from iso.rotations import R_C2B_NADIR, T_NED_ENU, boresight_from_paper_deg, exp_so3, rph_deg_from_rot, rot_from_rph_deg
+from iso.geometry.camera import Camera
+from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, boresight_from_paper_deg, exp_so3, rph_deg_from_rot, rot_from_rph_deg
 
 CAMERA = Camera("synthetic", 4000, 3000, 3500.0, 2003.5, 1496.0, k1=-0.05, k2=0.01, p1=1e-4, p2=-5e-5)
 ORIGIN = (26.25, 105.93, 1300.0)
@@ -97,8 +97,8 @@ def make_iso_flight(rng: np.random.Generator, *, n_strips=4, images_per_strip=10
     measurement (pixels, INS, GNSS, survey) but keeps the systematic errors (bias, strip shifts) and the declared
     σ: at the truth every factor's error is then zero. ``lever_arm_prior_m`` / ``camera_prior``: what the project
     declares (default: the truth). ``blunder_fraction`` of the tie measurements move by ``blunder_px``."""
-    from iso.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
-    from iso.frames import LocalFrame
+    from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
+    from iso.geometry.frames import LocalFrame
 
     M = R_C2B_NADIR
     B = boresight_from_paper_deg(*boresight_deg)

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iso.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
-from iso.camera import Camera
-from iso.frames import LocalFrame
-from iso.rotations import R_C2B_NADIR, boresight_from_paper_deg, rot_from_rph_deg
+from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
+from iso.geometry.camera import Camera
+from iso.geometry.frames import LocalFrame
+from iso.geometry.rotations import R_C2B_NADIR, boresight_from_paper_deg, rot_from_rph_deg
 
 CAMERA = Camera("main", 6000, 4000, 5000.0, 2999.5, 1999.5, k1=-0.03, k2=0.005, pixel_mm=0.004)
 ORIGIN = (26.25, 105.93, 1300.0)

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from iso.camera import Camera
-from iso.rotations import (
+from iso.geometry.camera import Camera
+from iso.geometry.rotations import (
     F_CV_PHOTO, R_C2B_NADIR, T_NED_ENU, boresight_from_paper_deg, exp_so3, rot_from_rph_deg, rph_deg_from_rot,
 )
 
@@ -57,10 +57,10 @@ class SyntheticFlight:
         return self.obs_uv[sel], self.gcp_surveyed[g], self.gcp_true[g], self.gcp_ids[g]
 
     def to_block(self, origin=(26.25, 105.93, 1300.0), drop=None):
-        """The flight as an :class:`iso.block.Block` (attitude 'rph-ned'); ``drop``: {image: n} keeps only the first
+        """The flight as an :class:`iso.project.block.Block` (attitude 'rph-ned'); ``drop``: {image: n} keeps only the first
         n GCP measurements of those images (to make images with too few GCPs)."""
-        from iso.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
-        from iso.frames import LocalFrame
+        from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
+        from iso.geometry.frames import LocalFrame
 
         frame = LocalFrame(*origin)
         keep = np.ones(len(self.obs_image), dtype=bool)

@@ -9,7 +9,7 @@ import pytest
 from iso.adjust import AdjustOptions, calibrate_iso
 from iso.adjust.export import eo_in_crs, opk_jacobian_deg, summary_text, write_results
 from iso.project.results import read_calibration
-from iso.rotations import exp_so3, geodesic_angle_deg, opk_deg_from_rot, rot_from_opk_deg, wrap_deg
+from iso.geometry.rotations import exp_so3, geodesic_angle_deg, opk_deg_from_rot, rot_from_opk_deg, wrap_deg
 
 from tests.unit.adjust_synthetic import make_iso_flight
 
@@ -38,7 +38,7 @@ def test_eo_in_crs_round_trips_to_the_adjusted_poses(adjusted, crs):
 
 def test_grid_kappa_carries_the_meridian_convergence(adjusted):
     block, result = adjusted
-    from iso.frames import meridian_convergence_deg
+    from iso.geometry.frames import meridian_convergence_deg
 
     utm = eo_in_crs(block, result, "EPSG:32648")["opk_deg"][:, 2]
     enu = eo_in_crs(block, result, "EPSG:4979")["opk_deg"][:, 2]

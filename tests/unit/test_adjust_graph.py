@@ -8,9 +8,9 @@ from iso.adjust.graph import FACTOR_KINDS, attitude_cov_body, build_graph
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
 from iso.adjust.values import values_from_state
-from iso.factors_ins import attitude_cov_body_rad2
-from iso.keys import bias_key, boresight_key, calibration_key, gnss_shift_key, lever_arm_key, pose_key
-from iso.rotations import R_C2B_NADIR
+from iso.adjust.factors_ins import attitude_cov_body_rad2
+from iso.adjust.keys import bias_key, boresight_key, calibration_key, gnss_shift_key, lever_arm_key, pose_key
+from iso.geometry.rotations import R_C2B_NADIR
 
 from tests.unit.adjust_synthetic import make_iso_flight, truth_state
 

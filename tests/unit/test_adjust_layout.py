@@ -8,7 +8,7 @@ import pytest
 
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
-from iso.block import Observations, Points
+from iso.project.block import Observations, Points
 from iso.errors import InputError
 from iso.project.results import Calibration
 

@@ -14,8 +14,8 @@ from iso.adjust.options import AdjustOptions
 from iso.adjust.solve import solve
 from iso.adjust.values import values_from_state
 from iso.errors import NumericalError
-from iso.keys import bias_key, point_key, pose_key
-from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg, exp_so3, paper_deg_from_boresight
+from iso.adjust.keys import bias_key, point_key, pose_key
+from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, exp_so3, paper_deg_from_boresight
 
 from tests.unit.adjust_synthetic import make_iso_flight
 

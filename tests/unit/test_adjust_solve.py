@@ -1,4 +1,4 @@
-"""The ISO solver: the same minimum as iso.optimize's LM, damping when a Gauss-Newton step fails, clear errors."""
+"""The ISO solver: the same minimum as iso.adjust.optimize's LM, damping when a Gauss-Newton step fails, clear errors."""
 
 import gtsam
 import numpy as np
@@ -12,8 +12,8 @@ from iso.adjust.options import AdjustOptions
 from iso.adjust.solve import check_keys, solve
 from iso.adjust.values import values_from_state
 from iso.errors import InputError, NumericalError
-from iso.keys import bias_key, point_key, pose_key
-from iso.optimize import levenberg_marquardt
+from iso.adjust.keys import bias_key, point_key, pose_key
+from iso.adjust.optimize import levenberg_marquardt
 
 from tests.unit.adjust_synthetic import make_iso_flight
 

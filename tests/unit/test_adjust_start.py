@@ -11,7 +11,7 @@ from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
 from iso.adjust.start import data_start, intersect, wahba
 from iso.errors import InputError
-from iso.rotations import exp_so3, geodesic_angle_deg
+from iso.geometry.rotations import exp_so3, geodesic_angle_deg
 from iso.simulate import apply_overrides, preset, simulate
 from iso.simulate.plan import MOUNT_MATRICES
 

@@ -8,11 +8,11 @@ from iso.adjust.init import initial_state
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
 from iso.adjust.values import camera_from_cal3ds2, cal3ds2_from_camera, state_from_values, values_from_state
-from iso.camera import Camera
+from iso.geometry.camera import Camera
 from iso.errors import InputError
-from iso.keys import (bias_key, boresight_key, calibration_key, gnss_shift_key, insert_value,
+from iso.adjust.keys import (bias_key, boresight_key, calibration_key, gnss_shift_key, insert_value,
                       lever_arm_key, point_key, pose_key)
-from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg, exp_so3
+from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, exp_so3
 
 from tests.unit.adjust_synthetic import make_iso_flight
 

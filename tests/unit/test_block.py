@@ -1,4 +1,4 @@
-"""Tests of iso.block's rig data model: per-camera mounts of ProjectConfig and the exposures of Images."""
+"""Tests of iso.project.block's rig data model: per-camera mounts of ProjectConfig and the exposures of Images."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from iso.block import GnssInsSettings, Images, Mount, ProjectConfig
-from iso.camera import Camera
+from iso.project.block import GnssInsSettings, Images, Mount, ProjectConfig
+from iso.geometry.camera import Camera
 from iso.errors import InputError
-from iso.rotations import R_C2B_NADIR
+from iso.geometry.rotations import R_C2B_NADIR
 
 CAM_A = Camera("a", 100, 80, 90.0, 49.5, 39.5)
 CAM_B = Camera("b", 100, 80, 120.0, 49.5, 39.5)

@@ -1,4 +1,4 @@
-"""Tests of iso.camera: the projection vectors by three routes, GTSAM and OpenCV as oracles for the distortion
+"""Tests of iso.geometry.camera: the projection vectors by three routes, GTSAM and OpenCV as oracles for the distortion
 model, round trips, the k3 path for GTSAM, and the [camera] TOML table."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import gtsam
 import numpy as np
 import pytest
 
-from iso.camera import Camera, photo_from_pose3, pose3_from_photo
+from iso.geometry.camera import Camera, photo_from_pose3, pose3_from_photo
 from iso.errors import InputError, NumericalError
-from iso.rotations import F_CV_PHOTO, exp_so3, rot_from_opk_deg
+from iso.geometry.rotations import F_CV_PHOTO, exp_so3, rot_from_opk_deg
 from tests.conftest import read_vectors
 from tests.tolerances import MATRIX_ATOL, PHOTO_ATOL_MM, PIXEL_ATOL_PX
 
@@ -415,6 +415,6 @@ def test_import_stays_light():
     import subprocess
     import sys
 
-    code = "import sys, iso.camera; print('gtsam' in sys.modules, 'cv2' in sys.modules)"
+    code = "import sys, iso.geometry.camera; print('gtsam' in sys.modules, 'cv2' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]

@@ -6,8 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from iso.checkpoints import accuracy_stats, check_point_errors, measure_points
-from iso.dem import DemGrid
+from iso.georef.checkpoints import accuracy_stats, check_point_errors, measure_points
+from iso.georef.dem import DemGrid
 from iso.georef import georeference
 from iso.project.results import Calibration, write_check_points_csv
 from tests.unit.dg_synthetic import ground_height, make_dg_flight

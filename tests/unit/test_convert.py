@@ -1,4 +1,4 @@
-"""Tests of iso/convert.py: attitude conversions against georef.csv, oracles from iso.frames, round trips, the
+"""Tests of iso/geometry/convert.py: attitude conversions against georef.csv, oracles from iso.geometry.frames, round trips, the
 boresight direction, and the attitude-table reader's errors."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from iso import convert as cv
-from iso import frames
-from iso import rotations as rot
+from iso.geometry import convert as cv
+from iso.geometry import frames
+from iso.geometry import rotations as rot
 from iso.errors import InputError
 from tests.conftest import read_vectors
 from tests.tolerances import ANGLE_ATOL_DEG
@@ -86,7 +86,7 @@ def test_georef_utm_to_gauss_krueger():
 
 
 def test_vectorised_matches_frames_oracle():
-    """Against iso.frames.camera_rotation_grid (R_c^g = Rz(gamma) T R_b^n M B), N points at once, another mount."""
+    """Against iso.geometry.frames.camera_rotation_grid (R_c^g = Rz(gamma) T R_b^n M B), N points at once, another mount."""
     rng = np.random.default_rng(5)
     n = 200
     lat, lon = rng.uniform(-60, 60, n), rng.uniform(102.1, 107.9, n)

@@ -1,4 +1,4 @@
-"""The direct method's boresight and lever arm (iso/direct.py).
+"""The direct method's boresight and lever arm (iso/direct/calibration.py).
 
 Two levels of simulation, both seeded:
 * pairs: INS and resection rotations drawn directly from the noise model the estimators assume (pixel part, shared
@@ -14,7 +14,7 @@ from iso.direct import (
     ins_cov_body, paper_equations,
 )
 from iso.errors import InputError
-from iso.rotations import (
+from iso.geometry.rotations import (
     R_C2B_NADIR, T_NED_ENU, boresight_from_paper_deg, exp_so3, log_so3, rot_from_pok_deg, rot_from_rph_deg,
 )
 from tests.unit.direct_synthetic import make_flight
@@ -285,7 +285,7 @@ def test_a_resection_far_from_the_ins_attitude_is_reported_and_left_out():
     boresight far beyond the a priori 3 deg: it is skipped with the reason, and the boresight stays right."""
     import dataclasses
 
-    from iso.rotations import exp_so3
+    from iso.geometry.rotations import exp_so3
 
     flight = make_flight(np.random.default_rng(21))
     block = flight.to_block()

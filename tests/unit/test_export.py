@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from iso.checkpoints import measure_points
-from iso.export import export_ply, frustum_lines, intersect_tie_points
+from iso.georef.checkpoints import measure_points
+from iso.report.scene import export_ply, frustum_lines, intersect_tie_points
 from iso.georef import georeference
 from iso.project.results import Calibration
 from tests.unit.dg_synthetic import make_dg_flight

@@ -1,15 +1,15 @@
-"""iso.frames: every row of georef.csv, the wrong variants it exposes, and round trips through the local frame."""
+"""iso.geometry.frames: every row of georef.csv, the wrong variants it exposes, and round trips through the local frame."""
 
 import numpy as np
 import pytest
 
 from iso.errors import InputError
-from iso.frames import (
+from iso.geometry.frames import (
     LocalFrame, R_l2e, body_rotation_local, camera_centre_local, camera_rotation_grid, camera_rotation_local,
     crs_from_geodetic, ecef_from_geodetic, grid_heading_deg, meridian_convergence_deg, reference_point_local,
     scale_factor,
 )
-from iso.rotations import (
+from iso.geometry.rotations import (
     F_CV_PHOTO, R_C2B_NADIR, T_NED_ENU, boresight_first_order_from_paper_deg, boresight_from_paper_deg,
     geodesic_angle_deg, opk_deg_from_rot, pok_deg_from_rot, rot_from_rph_deg, rz, wrap_deg,
 )

@@ -1,17 +1,17 @@
-"""iso.geodesy: WGS84 closed forms against pyproj, CRS handling, convergence sign, axis order and handedness."""
+"""iso.geometry.geodesy: WGS84 closed forms against pyproj, CRS handling, convergence sign, axis order and handedness."""
 
 import numpy as np
 import pyproj
 import pytest
 
-from iso import geodesy
+from iso.geometry import geodesy
 from iso.errors import InputError
-from iso.frames import LocalFrame
-from iso.geodesy import (
+from iso.geometry.frames import LocalFrame
+from iso.geometry.geodesy import (
     R_crs2enu, R_l2e, R_n2e, crs_from_geodetic, ecef_from_geodetic, geodetic_from_crs, geodetic_from_ecef,
     meridian_convergence_deg, parse_crs, scale_factor,
 )
-from iso.rotations import T_NED_ENU, check_rotation
+from iso.geometry.rotations import T_NED_ENU, check_rotation
 from tests.tolerances import COORD_ATOL_M
 
 #: Metres per radian of latitude/longitude used to express angle errors as distances (upper bound).

@@ -1,4 +1,4 @@
-"""Direct georeferencing: the chain at the truth, eo.csv against the grid chain of iso.frames, honest sigmas."""
+"""Direct georeferencing: the chain at the truth, eo.csv against the grid chain of iso.geometry.frames, honest sigmas."""
 
 import csv
 import dataclasses
@@ -6,11 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from iso.frames import camera_rotation_grid
+from iso.geometry.frames import camera_rotation_grid
 from iso.georef import (EO, angle_jacobian_deg, boresight_rotvec_jacobian, calibration_from_mount, eo_table,
                         georeference, write_eo)
 from iso.project.results import Calibration
-from iso.rotations import boresight_from_paper_deg, exp_so3, log_so3, opk_deg_from_rot
+from iso.geometry.rotations import boresight_from_paper_deg, exp_so3, log_so3, opk_deg_from_rot
 from tests.tolerances import ANGLE_ATOL_DEG, COORD_ATOL_M, MATRIX_ATOL
 from tests.unit.dg_synthetic import POINTS_CRS, make_dg_flight
 

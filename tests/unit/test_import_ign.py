@@ -11,9 +11,9 @@ import pytest
 
 from iso.errors import InputError
 from iso.importers.ign import LAMBERT93, geoid_undulation_m, read_opk, write_ign_project
-from iso.intersect import intersect_rays, rays_from_pixels
+from iso.georef.intersect import intersect_rays, rays_from_pixels
 from iso.project import load_project
-from iso.rotations import rot_from_opk_deg
+from iso.geometry.rotations import rot_from_opk_deg
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "ign-borea-23FD1305"
 GEOID = DATA / "fr_ign_RAF20.tif"

@@ -1,4 +1,4 @@
-"""The one INS-bias kernel (iso/insbias.py) and the two places that use it agree."""
+"""The one INS-bias kernel (iso/direct/insbias.py) and the two places that use it agree."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 from iso.direct import ins_bias_nuisance
 from iso.errors import InputError
 from iso.georef import AttitudeBias
-from iso.insbias import bias_kernel
+from iso.direct.insbias import bias_kernel
 
 #: Kernels are sums of products of the inputs: equal to rounding, rad^2.
 KERNEL_ATOL_RAD2 = 1e-18

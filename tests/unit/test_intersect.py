@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from iso.camera import Camera
-from iso.dem import DemGrid, dem_normal_l, intersect_dem, read_dem
+from iso.geometry.camera import Camera
+from iso.georef.dem import DemGrid, dem_normal_l, intersect_dem, read_dem
 from iso.errors import InputError, NumericalError
-from iso.frames import LocalFrame
-from iso.intersect import Rays, intersect_mesh, intersect_rays, nees, rays_from_pixels, terrain_point_cov
-from iso.rotations import exp_so3, rot_from_opk_deg
+from iso.geometry.frames import LocalFrame
+from iso.georef.intersect import Rays, intersect_mesh, intersect_rays, nees, rays_from_pixels, terrain_point_cov
+from iso.geometry.rotations import exp_so3, rot_from_opk_deg
 
 #: A terrain intersection must reproduce the analytic surface point to this, metres (the issue's 1 mm).
 TERRAIN_ATOL_M = 1e-3

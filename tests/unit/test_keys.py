@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from iso.errors import InputError
-from iso.keys import (KEY_FAMILIES, bias_key, boresight_key, calibration_key, check_graph_keys, describe_key,
+from iso.adjust.keys import (KEY_FAMILIES, bias_key, boresight_key, calibration_key, check_graph_keys, describe_key,
                       gnss_drift_key, gnss_shift_key, insert_value, key_index, keys_of, lever_arm_key, parse_key,
                       point_key, pose_key)
 

@@ -1,11 +1,11 @@
-"""The two-step lever arm and its combination with the mount's prior (iso/leverarm.py): covariances checked
+"""The two-step lever arm and its combination with the mount's prior (iso/direct/leverarm.py): covariances checked
 against Monte Carlo draws of the error model they assume."""
 
 import numpy as np
 
 from iso.direct import ins_cov_body
-from iso.leverarm import combine_with_prior, lever_arm_two_step
-from iso.rotations import R_C2B_NADIR, T_NED_ENU, exp_so3, rot_from_rph_deg
+from iso.direct.leverarm import combine_with_prior, lever_arm_two_step
+from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, exp_so3, rot_from_rph_deg
 from tests.unit.test_direct import N_PAIR_SEEDS, SIGMA_GCP_M, SIGMA_INS_DEG, chi2_mean_band
 
 

@@ -18,7 +18,7 @@ def _modules_after(statement: str) -> set[str]:
 
 
 @pytest.mark.parametrize("statement", ["import iso", "import iso.cli; iso.cli.build_parser()",
-                                       "import iso.project, iso.frames, iso.camera, iso.adjust, iso.direct"])
+                                       "import iso.project, iso.geometry.frames, iso.geometry.camera, iso.adjust, iso.direct"])
 def test_heavy_dependencies_stay_out_of_import(statement):
     loaded = _modules_after(statement)
     assert not [m for m in HEAVY if m in loaded], f"{statement!r} imported {[m for m in HEAVY if m in loaded]}"

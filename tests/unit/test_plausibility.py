@@ -18,7 +18,7 @@ import numpy as np
 import pyproj
 import pytest
 
-from iso.block import Observations
+from iso.project.block import Observations
 from iso.errors import InputError, NumericalError
 from iso.project import load_project
 from iso.project.plausibility import check_plausible

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iso.camera import Camera
+from iso.geometry.camera import Camera
 from iso.errors import InputError
-from iso.frames import camera_centre_local, geodetic_from_crs
+from iso.geometry.frames import camera_centre_local, geodetic_from_crs
 from iso.project import load_project
-from iso.rotations import R_C2B_NADIR, geodesic_angle_deg, rot_from_rph_deg
+from iso.geometry.rotations import R_C2B_NADIR, geodesic_angle_deg, rot_from_rph_deg
 from tests.data.projects.broken_cases import CASES, FIXTURE, make_broken
 from tests.data.projects.make_fixture import NOISE_PX
 from tests.tolerances import COORD_ATOL_M, MATRIX_ATOL
@@ -206,7 +206,7 @@ def test_several_cameras(tmp_path):
 def test_opk_attitude_means_camera_in_the_crs_axes(tmp_path, block):
     """images.csv rewritten by hand as Western omega-phi-kappa in EPSG:4979 (ENU at the image): the reader must
     give back the same body rotations, R_b2l = R_enu2l R_c2enu M^T."""
-    from iso.rotations import opk_deg_from_rot
+    from iso.geometry.rotations import opk_deg_from_rot
 
     folder = tmp_path / "p"
     shutil.copytree(FIXTURE, folder)

@@ -11,7 +11,7 @@ import pytest
 from iso.errors import InputError
 from iso.project.results import (Calibration, read_calibration, write_calibration, write_check_points_csv,
                                  write_eo_csv)
-from iso.rotations import boresight_from_paper_deg
+from iso.geometry.rotations import boresight_from_paper_deg
 
 
 def _cal(**changes) -> Calibration:

@@ -7,7 +7,7 @@ import pytest
 
 from iso.errors import InputError
 from iso.project.tomlconfig import key_lines, read_project_toml
-from iso.rotations import R_C2B_NADIR
+from iso.geometry.rotations import R_C2B_NADIR
 
 MINIMAL = """\
 format = "iso-project/1"

@@ -9,13 +9,13 @@ import tomllib
 import numpy as np
 import pytest
 
-from iso.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
-from iso.camera import Camera
+from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
+from iso.geometry.camera import Camera
 from iso.errors import InputError
-from iso.frames import LocalFrame, body_rotation_local
+from iso.geometry.frames import LocalFrame, body_rotation_local
 from iso.project import load_project, write_project
 from iso.project.writer import project_toml_text
-from iso.rotations import R_C2B_NADIR, boresight_from_paper_deg, geodesic_angle_deg, wrap_deg
+from iso.geometry.rotations import R_C2B_NADIR, boresight_from_paper_deg, geodesic_angle_deg, wrap_deg
 from tests.data.projects.broken_cases import FIXTURE
 
 #: Round-trip tolerances of the issue: positions (m) and rotations/angles (deg).
@@ -138,7 +138,7 @@ def test_round_trip_of_the_fixture_in_every_convention(tmp_path, attitude):
     again = load_project(write_project(tmp_path / "p", block))
     assert_same_block(block, again)
     header = (tmp_path / "p" / "images.csv").read_text().split("\n")[1]
-    from iso.rotations import CONVENTION_COLUMNS
+    from iso.geometry.rotations import CONVENTION_COLUMNS
     assert header.endswith(",".join(CONVENTION_COLUMNS[attitude]))
 
 

@@ -1,4 +1,4 @@
-"""Single-image resection (iso/resection.py): recovers simulated EO within its covariance, reports bad geometry.
+"""Single-image resection (iso/direct/resection.py): recovers simulated EO within its covariance, reports bad geometry.
 
 The data come from tests/unit/direct_synthetic.py (OpenCV projection as the oracle, seeded generators).
 """
@@ -7,10 +7,10 @@ import gtsam
 import numpy as np
 import pytest
 
-from iso.camera import Camera
+from iso.geometry.camera import Camera
 from iso.errors import InputError, NumericalError
-from iso.resection import resect_block, resect_image
-from iso.rotations import log_so3
+from iso.direct.resection import resect_block, resect_image
+from iso.geometry.rotations import log_so3
 from tests.unit.direct_synthetic import CAMERA, make_flight, project_cv2
 
 #: Trials of the covariance consistency test, and the two-sided 95 % band of a chi-square mean for them.

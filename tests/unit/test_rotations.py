@@ -1,4 +1,4 @@
-"""Tests of iso/rotations.py against the independent convention vectors (CONVENTIONS.md §1, §2f, §3, §5).
+"""Tests of iso/geometry/rotations.py against the independent convention vectors (CONVENTIONS.md §1, §2f, §3, §5).
 
 Four kinds: every row of the vector files; seeded round trips over the three conventions (wrap, gimbal lock);
 GTSAM as an oracle; and mutation tests showing that the classic mistakes (standard Ry for the paper's, the
@@ -13,7 +13,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from iso import rotations as rot
+from iso.geometry import rotations as rot
 from iso.errors import InputError
 from tests.conftest import VECTORS, read_vectors
 from tests.tolerances import ANGLE_ATOL_DEG, MATRIX_ATOL

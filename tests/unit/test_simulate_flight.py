@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from iso.errors import InputError
-from iso.frames import reference_point_local
-from iso.rotations import boresight_from_paper_deg, exp_so3, geodesic_angle_deg, log_so3
+from iso.geometry.frames import reference_point_local
+from iso.geometry.rotations import boresight_from_paper_deg, exp_so3, geodesic_angle_deg, log_so3
 from iso.simulate import apply_overrides, preset, simulate
-from iso.rotations import R_C2B_NADIR, check_rotation, opk_deg_from_rot, wrap_deg
+from iso.geometry.rotations import R_C2B_NADIR, check_rotation, opk_deg_from_rot, wrap_deg
 from iso.simulate.plan import MOUNT_MATRICES
 from iso.simulate.settings import MOUNTS
 
@@ -37,7 +37,7 @@ def gtsam_project(camera, R_c2l, C_l, X_l):
     """The oracle: GTSAM's PinholeCameraCal3DS2, one observation at a time, from the CV-axes pose."""
     import gtsam
 
-    from iso.camera import pose3_from_photo
+    from iso.geometry.camera import pose3_from_photo
 
     cal = camera.to_cal3ds2()
     out = np.empty((len(X_l), 2))
@@ -413,7 +413,7 @@ def test_euler_form_errors_are_the_difference_of_the_reported_angles(tmp_path, c
     """With ins.error_form=euler, the roll/pitch/heading the project means (read back from images.csv in any
     convention, at the reported position) minus the true ones are exactly the drawn errors."""
     from iso.project import load_project
-    from iso.rotations import rph_deg_from_rot
+    from iso.geometry.rotations import rph_deg_from_rot
     from iso.simulate import write_flight
 
     f = simulate(_settings("ins.error_form=euler", f"ins.attitude={convention}", "ins.strip_offset_sigma_deg=0.01"), 2)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from iso.frames import LocalFrame
+from iso.geometry.frames import LocalFrame
 from iso.simulate.plan import (GRAVITY_M_S2, curvature_drop_m, footprint_per_height, ground_speed_and_crab,
                                make_plan, turn_time_s, wind_vector_en)
 from iso.simulate.presets import preset
@@ -146,7 +146,7 @@ OPTICAL_AXES = {"forward-45": (_S, 0.0, _S), "aft-45": (-_S, 0.0, _S), "left-45"
 
 @pytest.mark.parametrize("name, axis", sorted(OPTICAL_AXES.items()))
 def test_oblique_mounts_look_where_their_names_say(name, axis):
-    from iso.rotations import check_rotation
+    from iso.geometry.rotations import check_rotation
     from iso.simulate.plan import MOUNT_MATRICES, mount_matrix
 
     M = check_rotation(MOUNT_MATRICES[name])

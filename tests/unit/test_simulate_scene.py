@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from iso.camera import Camera
-from iso.rotations import R_C2B_NADIR, rot_from_rph_deg, T_NED_ENU
+from iso.geometry.camera import Camera
+from iso.geometry.rotations import R_C2B_NADIR, rot_from_rph_deg, T_NED_ENU
 from iso.simulate.scene import SURVEY_INSET, SURVEY_JITTER, BlockArea, survey_layout, tie_candidates_xy
 from iso.simulate.visibility import _GridIndex, boundary_pixels, footprint_bounds_xy, measured_pairs
 

@@ -142,7 +142,7 @@ def test_block_gnss_offset_is_added_to_every_position():
 
 def _attitudes(n=2000, seed=4, level=False):
     """True body attitudes in NED (R_n^l = T at the origin): random heading, a few degrees of roll and pitch."""
-    from iso.rotations import T_NED_ENU, rot_from_rph_deg
+    from iso.geometry.rotations import T_NED_ENU, rot_from_rph_deg
 
     rng = np.random.default_rng(seed)
     roll, pitch = (np.zeros(n), np.zeros(n)) if level else (rng.normal(0, 3, n), rng.normal(0, 3, n))
@@ -159,7 +159,7 @@ def _errors(n, form, sigma=(0.005, 0.005, 0.008), bias=(0.01, 0.02, 0.03)):
 
 
 def test_euler_errors_are_added_to_the_reported_angles_exactly():
-    from iso.rotations import rph_deg_from_rot, wrap_deg
+    from iso.geometry.rotations import rph_deg_from_rot, wrap_deg
     from iso.simulate.sensors import reported_attitude
 
     R_b2l, R_n2l = _attitudes()
@@ -172,7 +172,7 @@ def test_euler_errors_are_added_to_the_reported_angles_exactly():
 
 
 def test_body_errors_are_a_rotation_vector_in_body_axes():
-    from iso.rotations import exp_so3, geodesic_angle_deg
+    from iso.geometry.rotations import exp_so3, geodesic_angle_deg
     from iso.simulate.sensors import reported_attitude
 
     R_b2l, _ = _attitudes()
@@ -185,7 +185,7 @@ def test_euler_and_body_forms_agree_to_first_order_at_level_flight():
     """Level: R_b^n (r + dr, p + dp, h + dh) = Rz(h) Rz(dh) Ry(dp) Rx(dr) = R_b^n Exp((dr, dp, dh)) + O(d^2). With
     errors of 0.03 deg (5e-4 rad) the two differ by ~d^2 ~ 1e-7 rad; with roll and pitch of a few degrees by
     ~d * angle, a few percent of d (the difference a body-axis estimator meets in euler-form data)."""
-    from iso.rotations import geodesic_angle_deg
+    from iso.geometry.rotations import geodesic_angle_deg
     from iso.simulate.sensors import reported_attitude
 
     n = len(_attitudes(level=True)[0])

@@ -7,10 +7,10 @@ import tomllib
 import numpy as np
 import pytest
 
-from iso.camera import Camera
-from iso.frames import LocalFrame
+from iso.geometry.camera import Camera
+from iso.geometry.frames import LocalFrame
 from iso.project import load_project
-from iso.rotations import (angles_deg_from_rot, boresight_from_paper_deg, exp_so3, geodesic_angle_deg,
+from iso.geometry.rotations import (angles_deg_from_rot, boresight_from_paper_deg, exp_so3, geodesic_angle_deg,
                            rot_from_opk_deg, wrap_deg)
 from iso.simulate import apply_overrides, preset, simulate, write_flight
 from iso.simulate.terrain import read_ply
@@ -119,7 +119,7 @@ def test_gnss_positions_rebuilt_from_truth_files(tmp_path):
 def test_observations_rebuilt_from_truth_files_with_gtsam(tmp_path):
     import gtsam
 
-    from iso.camera import pose3_from_photo
+    from iso.geometry.camera import pose3_from_photo
 
     flight, folder = _write(tmp_path)
     t = _truth_from_files(folder)

@@ -19,9 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository r
 
 import numpy as np
 
-from iso.camera import Camera
-from iso.frames import LocalFrame, body_rotation_local, camera_centre_local, crs_from_geodetic
-from iso.rotations import R_C2B_NADIR
+from iso.geometry.camera import Camera
+from iso.geometry.frames import LocalFrame, body_rotation_local, camera_centre_local, crs_from_geodetic
+from iso.geometry.rotations import R_C2B_NADIR
 
 OUT = Path(__file__).parent / "anshun_small"
 SEED = 20240611
@@ -111,7 +111,7 @@ def main():
     points = _points(layout, rng)
     # The chain as the reader will see it: rounded file values, the frame "auto" would give.
     frame = LocalFrame.auto([r["lat"] for r in images], [r["lon"] for r in images], [r["h"] for r in images])
-    from iso.frames import geodetic_from_crs
+    from iso.geometry.frames import geodetic_from_crs
 
     obs = []
     for r in images:

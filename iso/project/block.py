@@ -17,8 +17,8 @@ import numpy as np
 from iso.errors import InputError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from iso.camera import Camera
-    from iso.frames import LocalFrame
+    from iso.geometry.camera import Camera
+    from iso.geometry.frames import LocalFrame
 
 ATTITUDE_CONVENTIONS = ("rph-ned", "opk", "pok")
 BIAS_MODELS = ("none", "strip", "random-walk")
@@ -60,7 +60,7 @@ class Mount:
     __hash__ = None  # holds arrays
 
     def __post_init__(self):
-        from iso.rotations import check_rotation
+        from iso.geometry.rotations import check_rotation
 
         object.__setattr__(self, "R_c2b", _frozen_array(check_rotation(self.R_c2b, "mount.nominal")))
         for name in ("lever_arm_m", "boresight_deg"):

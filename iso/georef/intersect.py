@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.rotations import skew
+from iso.geometry.rotations import skew
 
 #: Iterations of the range/weight update of the forward intersection, and its convergence (m).
 _MAX_ITERATIONS = 20
@@ -96,7 +96,7 @@ class Intersection:
 def rays_from_pixels(camera, R_c2l, C_l, uv_px, sigma_px, cov_pose=None, cov_pose_joint=None) -> Rays:
     """Rays of n image measurements: ``R_c2l`` (n, 3, 3) and ``C_l`` (n, 3) the EO of the image of each measurement,
     ``uv_px`` (n, 2) measured (distorted) pixels, ``sigma_px`` (n,) or a number; ``camera`` one
-    :class:`iso.camera.Camera` or a sequence of n (the camera of each measurement). ``cov_pose`` (n, 6, 6): the EO
+    :class:`iso.geometry.camera.Camera` or a sequence of n (the camera of each measurement). ``cov_pose`` (n, 6, 6): the EO
     covariance independent between images (rotation: right perturbation in photo camera axes; centre: local),
     None = exact EO; ``cov_pose_joint`` (6n, 6n): the whole stacked EO covariance when the images share errors
     (:meth:`iso.georef.EO.joint_cov`).
@@ -104,7 +104,7 @@ def rays_from_pixels(camera, R_c2l, C_l, uv_px, sigma_px, cov_pose=None, cov_pos
     Direction ``d = R m`` with m the unit camera-frame direction of the pixel (:meth:`Camera.ray_l_from_pixel`);
     a rotation error e moves it by ``-R [m]x e``, a pixel error by ``R dm/duv duv`` (through the undistortion).
     """
-    from iso.camera import PixelUndistortion
+    from iso.geometry.camera import PixelUndistortion
 
     R = np.reshape(np.asarray(R_c2l, dtype=float), (-1, 3, 3))
     n = len(R)

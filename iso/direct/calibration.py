@@ -1,6 +1,6 @@
 """The paper's two-step direct orientation method: boresight (and lever arm) from resections and the INS.
 
-Step 1 is :mod:`iso.resection`. Step 2, per image i, compares the INS attitude ``R_b^l`` (``Images.R_b2l``) with
+Step 1 is :mod:`iso.direct.resection`. Step 2, per image i, compares the INS attitude ``R_b^l`` (``Images.R_b2l``) with
 the resection attitude ``R_c^l``. The model (CONVENTIONS.md §2f) is ``R_c^l = R_b^l M B`` with M the nominal
 mount (``R_c^b``) and B the boresight in photogrammetric camera axes, ``B = Ry_cn(ay) Rx(ax) Rz(az)``.
 
@@ -20,7 +20,7 @@ the attitude sigmas (:func:`ins_cov_body`) plus the bias the project declares (`
 strip offsets or a random walk, :func:`ins_bias_nuisance`). Resection: ``R^_c^l = R_c^l Exp(e)``, e in camera
 axes. Then ``B_i = B Exp(e_i - B^T M^T n_i)`` to first order. The resection error has a part from the pixel noise
 (independent between images) and a part from the GCP survey errors, which images that see the same GCP share:
-``e_i = e_i^px + sum_j G_ij dX_j`` (:attr:`iso.resection.Resection.gain_rot_photo`). So the per-image boresights
+``e_i = e_i^px + sum_j G_ij dX_j`` (:attr:`iso.direct.resection.Resection.gain_rot_photo`). So the per-image boresights
 are correlated; the estimators use their full (3N, 3N) covariance (generalised least squares; O(N^3), fine for
 calibration flights of hundreds of images). With unit weights the covariance is propagated (sandwich); without
 any input covariance it is the a-posteriori ``sigma0^2 (A^T A)^-1``, as the paper would have it. A constant
@@ -38,13 +38,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.gls import Whitener, gls, sandwich, stacked_covariance
-from iso.insbias import ins_bias_nuisance
-from iso.leverarm import LeverArmEstimate, combine_with_prior, lever_arm_two_step
-from iso.rotations import boresight_from_paper_deg, check_rotation, exp_so3, log_so3, paper_deg_from_boresight, skew
+from iso.direct.gls import Whitener, gls, sandwich, stacked_covariance
+from iso.direct.insbias import ins_bias_nuisance
+from iso.direct.leverarm import LeverArmEstimate, combine_with_prior, lever_arm_two_step
+from iso.geometry.rotations import boresight_from_paper_deg, check_rotation, exp_so3, log_so3, paper_deg_from_boresight, skew
 
-if TYPE_CHECKING:  # calibrate_direct imports iso.resection when it runs; the annotation only names it
-    from iso.resection import BlockResections
+if TYPE_CHECKING:  # calibrate_direct imports iso.direct.resection when it runs; the annotation only names it
+    from iso.direct.resection import BlockResections
 
 #: Signs between the paper's angles (ax, ay, az) and the first-order rotation vector of B (camera axes).
 P_PAPER = np.diag([1.0, -1.0, 1.0])
@@ -347,8 +347,8 @@ def _gate_on_prior_boresight(res, R_b2l, M, mount):
     """Drop (and report in ``skipped``) the resections whose implied boresight ``B_i = (R_b2l M)^T R_c2l``
     disagrees with the a priori boresight beyond :data:`PRIOR_GATE_SIGMAS` x its sigma x sqrt(3); the gate is only as
     tight as the prior is (3 deg by default: 26 deg), so it catches gross failures, never ordinary noise."""
-    from iso.resection import BlockResections, SkippedImage
-    from iso.rotations import boresight_from_paper_deg, geodesic_angle_deg
+    from iso.direct.resection import BlockResections, SkippedImage
+    from iso.geometry.rotations import boresight_from_paper_deg, geodesic_angle_deg
 
     if mount.boresight_sigma_deg <= 0:
         limit_deg = 1.0  # a boresight "known exactly" still allows INS and resection noise
@@ -373,16 +373,16 @@ def _gate_on_prior_boresight(res, R_b2l, M, mount):
 
 def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigorous", lever_arm: str = "auto",
                      small_angle_weighted: bool = False, max_sigma_rot_deg: float | None = None) -> DirectCalibration:
-    """The paper's two-step calibration of one camera of ``block`` (:class:`iso.block.Block`).
+    """The paper's two-step calibration of one camera of ``block`` (:class:`iso.project.block.Block`).
 
-    Resects every image of that camera (:func:`iso.resection.resect_block`; skipped images are listed in
+    Resects every image of that camera (:func:`iso.direct.resection.resect_block`; skipped images are listed in
     ``result.resections.skipped``), then estimates the boresight by the paper's small-angle least squares (unit
     weights unless ``small_angle_weighted``) and by rigorous rotation averaging, ``estimator`` choosing the result.
     ``lever_arm``: 'estimate' (two-step alone), 'mount' (keep the project's value), 'auto' (the two-step
     estimate combined with the mount's value as a prior of ``lever_arm_sigma_m`` per axis, so a surveyed lever arm
     is not replaced by the resections' far weaker one; the mount's value when that sigma is 0).
     """
-    from iso.resection import MAX_SIGMA_ROT_DEG, resect_block
+    from iso.direct.resection import MAX_SIGMA_ROT_DEG, resect_block
 
     if estimator not in ESTIMATORS:
         raise InputError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
@@ -397,7 +397,7 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
     res = resect_block(block, max_sigma_rot_deg=MAX_SIGMA_ROT_DEG if max_sigma_rot_deg is None
                        else max_sigma_rot_deg, cameras=[cam_index])
     if len(res) == 0:
-        from iso.resection import MIN_GCPS
+        from iso.direct.resection import MIN_GCPS
 
         enough = [s for s in res.skipped if s.n_gcps >= MIN_GCPS]
         reasons = "; ".join(f"{s.image_id}: {s.reason}" for s in (enough or res.skipped)[:5])
@@ -410,7 +410,7 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
     imgs, M, gi = block.images, mount.R_c2b, cfg.gnss_ins
     res = _gate_on_prior_boresight(res, imgs.R_b2l, M, mount)
     if len(res) == 0:
-        from iso.resection import MIN_GCPS
+        from iso.direct.resection import MIN_GCPS
 
         tried = [s for s in res.skipped if s.n_gcps >= MIN_GCPS]  # the rejected resections come last
         reasons = "; ".join(f"{s.image_id}: {s.reason}" for s in tried[-3:])

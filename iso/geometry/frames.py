@@ -9,7 +9,7 @@ adjustment frame), ``g`` a map grid (E, N, Up at the point), ``c`` the photogram
 * ``camera_rotation_grid``: ``R_c^g = Rz(gamma) T R_b^n R_c^b B`` (gamma: meridian convergence at P).
 * Lever arm in BODY axes: ``C = X_A + R_b^l l^b`` (never ``R_c^l``).
 
-Geodesy and CRS handling live in :mod:`iso.geodesy`; its public functions are re-exported here. All functions
+Geodesy and CRS handling live in :mod:`iso.geometry.geodesy`; its public functions are re-exported here. All functions
 are vectorised over N points (angles (N,), coordinates (N, 3), rotations (N, 3, 3)); scalar inputs give
 (3,) / (3, 3) outputs.
 """
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError
-from iso.geodesy import (  # noqa: F401  (re-exported: part of the frames API)
+from iso.geometry.geodesy import (  # noqa: F401  (re-exported: part of the frames API)
     GEODETIC_CRS, R_crs2enu, R_l2e, R_n2e, WGS84_A, WGS84_E2, WGS84_F, crs_from_geodetic, ecef_from_geodetic,
     geodetic_from_crs, geodetic_from_ecef, meridian_convergence_deg, parse_crs, scale_factor,
 )
-from iso.geodesy import _finite, _points, _rz_deg
-from iso.rotations import R_C2B_NADIR, T_NED_ENU, check_rotation, rot_from_rph_deg, wrap_deg
+from iso.geometry.geodesy import _finite, _points, _rz_deg
+from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, check_rotation, rot_from_rph_deg, wrap_deg
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,7 @@ def _line_set(o3d, verts, lines, colours):
 def export_ply(out_dir, block, eo, *, measured=None, tie_points_l=None, frustum_depth_m: float | None = None,
                error_scale: float | None = None) -> dict[str, Path]:
     """Write the PLY files of the module docstring into ``out_dir``. ``measured``: measured check points
-    (:class:`iso.checkpoints.MeasuredPoints`) for the error vectors; ``tie_points_l`` (P, 3), None = intersect
+    (:class:`iso.georef.checkpoints.MeasuredPoints`) for the error vectors; ``tie_points_l`` (P, 3), None = intersect
     them from the EO. Returns {name: path} (name: cameras, gcps, check_points, check_errors, tie_points, scene;
     only those written)."""
     import open3d as o3d

@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 
 from iso.errors import InputError
-from iso.factors import covariance_noise, diagonal_noise, sigmas3
-from iso.keys import bias_key, boresight_key, gnss_drift_key, gnss_shift_key, lever_arm_key, pose_key
-from iso.rotations import F_CV_PHOTO, check_rotation, skew
+from iso.adjust.factors import covariance_noise, diagonal_noise, sigmas3
+from iso.adjust.keys import bias_key, boresight_key, gnss_drift_key, gnss_shift_key, lever_arm_key, pose_key
+from iso.geometry.rotations import F_CV_PHOTO, check_rotation, skew
 
 
 def mount_cv(R_c2b_mount, checked: bool = False) -> np.ndarray:
@@ -106,13 +106,13 @@ def imu_attitude_factor(image: int, camera: int, R_b2l_measured, R_c2b_mount, si
                         bias: int | None = None, fixed_boresight_cv=None, cov_body_rad2=None, checked: bool = False):
     """INS attitude factor of ``image`` -> ``gtsam.CustomFactor``.
 
-    Keys: :func:`~iso.keys.pose_key` (image), :func:`~iso.keys.boresight_key` (camera) unless
-    ``fixed_boresight_cv`` (a 3x3 rotation in CV camera axes) is given, and :func:`~iso.keys.bias_key` (bias) if
+    Keys: :func:`~iso.adjust.keys.pose_key` (image), :func:`~iso.adjust.keys.boresight_key` (camera) unless
+    ``fixed_boresight_cv`` (a 3x3 rotation in CV camera axes) is given, and :func:`~iso.adjust.keys.bias_key` (bias) if
     ``bias`` is not None. ``R_b2l_measured``: the INS attitude through the frame chain (body FRD -> local ENU).
     ``R_c2b_mount``: the nominal mount M. Noise: ``sigma_rph_deg`` (roll, pitch, heading) taken as body x, y, z
     (see the module docstring), or a full ``cov_body_rad2`` (3, 3) in body axes, rad². ``checked``: the
     rotations (``R_b2l_measured``, ``R_c2b_mount``, ``fixed_boresight_cv``) were validated by the caller, once for a
-    whole block (:func:`iso.rotations.check_rotation` on the stacked arrays), and are not checked again.
+    whole block (:func:`iso.geometry.rotations.check_rotation` on the stacked arrays), and are not checked again.
     """
     import gtsam
 
@@ -156,10 +156,10 @@ def gnss_position_factor(image: int, camera: int, p_l_measured, sigma_enu_m, R_c
     """GNSS position factor of ``image`` -> ``gtsam.CustomFactor`` with error ``p^ + s + d dt - p~`` (local ENU,
     m).
 
-    Keys: :func:`~iso.keys.pose_key` (image); :func:`~iso.keys.boresight_key` (camera) unless
-    ``fixed_boresight_cv`` is given; :func:`~iso.keys.lever_arm_key` (camera) unless ``lever_arm_m`` (fixed,
-    body axes, m) is given; :func:`~iso.keys.gnss_shift_key` (shift_strip: the shift unit, the block or a strip)
-    if given, and with ``drift_dt_s`` (the exposure time minus the unit's t0, s) :func:`~iso.keys.gnss_drift_key`
+    Keys: :func:`~iso.adjust.keys.pose_key` (image); :func:`~iso.adjust.keys.boresight_key` (camera) unless
+    ``fixed_boresight_cv`` is given; :func:`~iso.adjust.keys.lever_arm_key` (camera) unless ``lever_arm_m`` (fixed,
+    body axes, m) is given; :func:`~iso.adjust.keys.gnss_shift_key` (shift_strip: the shift unit, the block or a strip)
+    if given, and with ``drift_dt_s`` (the exposure time minus the unit's t0, s) :func:`~iso.adjust.keys.gnss_drift_key`
     of the same unit. ``p_l_measured``: the
     GNSS/INS reference point in the local frame; ``sigma_enu_m``: σ (east, north, up), m. ``checked``: the
     rotations were validated by the caller (as in :func:`imu_attitude_factor`).

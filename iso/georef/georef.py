@@ -1,6 +1,6 @@
 """Direct georeferencing: apply a calibration (boresight, lever arm) to a flight's GNSS/INS records.
 
-Per image i (CONVENTIONS.md §2f, frames of :mod:`iso.frames`):
+Per image i (CONVENTIONS.md §2f, frames of :mod:`iso.geometry.frames`):
 
     R_c^l = R_b^l M B          (M the nominal mount R_c^b, B the calibrated boresight, photogrammetric camera axes)
     C^l   = X_A^l + R_b^l l^b   (l the calibrated lever arm in BODY axes; never rotated by the boresight)
@@ -23,7 +23,7 @@ the check-point intersection carries the correlation; :attr:`EO.cov_marginal`, w
 
 eo.csv is written in the project's output CRS: x, y, z of the perspective centre and the Western omega-phi-kappa of
 the camera in the CRS's own local axes at the centre (grid E, N, Up for a projected CRS; ``R_c^g = R_l^g R_c^l``
-with ``R_l^g`` the inverse of :meth:`iso.frames.LocalFrame.R_crs2l`), with sigmas (m along those axes; degrees,
+with ``R_l^g`` the inverse of :meth:`iso.geometry.frames.LocalFrame.R_crs2l`), with sigmas (m along those axes; degrees,
 from the numerical Jacobian of the angles).
 """
 
@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from iso.errors import InputError
-from iso.rotations import angles_deg_from_rot, boresight_from_paper_deg, exp_so3, log_so3, skew
+from iso.geometry.rotations import angles_deg_from_rot, boresight_from_paper_deg, exp_so3, log_so3, skew
 
 #: Step of the numerical Jacobians of Euler angles w.r.t. a rotation perturbation, radians.
 _JAC_STEP_RAD = 1e-7
@@ -46,7 +46,7 @@ _JAC_STEP_DEG = 1e-4
 @dataclass(frozen=True)
 class AttitudeBias:
     """The declared INS attitude-bias model (FORMAT.md ``[gnss_ins].attitude_bias``) of a flight: its kernel
-    between images is :func:`iso.insbias.bias_kernel`, the walk starting at the flight's first exposure. Radians."""
+    between images is :func:`iso.direct.insbias.bias_kernel`, the walk starting at the flight's first exposure. Radians."""
 
     model: str
     sigma_rad: float
@@ -56,7 +56,7 @@ class AttitudeBias:
 
     def kernel(self, idx) -> np.ndarray:
         """(k, k) per-axis bias covariance (rad^2) between the images ``idx``."""
-        from iso.insbias import bias_kernel
+        from iso.direct.insbias import bias_kernel
 
         idx = np.asarray(idx, dtype=np.int64)
         return bias_kernel(self.model, self.sigma_rad, self.walk_rad_per_sqrt_s, self.time_s[idx], self.strip[idx],
@@ -187,7 +187,7 @@ def boresight_rotvec_jacobian(boresight_deg) -> np.ndarray:
 
 def _gnss_cov_local(block) -> np.ndarray:
     """(N, 3, 3) m^2: the GNSS sigma (east, north, up in position_crs axes at the image) rotated to l."""
-    from iso.geodesy import R_crs2enu
+    from iso.geometry.geodesy import R_crs2enu
 
     imgs = block.images
     lat, lon = imgs.lat_lon_h[:, 0], imgs.lat_lon_h[:, 1]

@@ -1,7 +1,7 @@
 """Built-in GTSAM factors of the iso graph: priors, the bias random walk, projection factors (DESIGN.md).
 
 Each function builds one kind of factor and returns it (or a ``gtsam.NonlinearFactorGraph`` of many); keys come
-from :mod:`iso.keys`. The two GNSS/INS factors GTSAM lacks are in :mod:`iso.factors_ins`.
+from :mod:`iso.adjust.keys`. The two GNSS/INS factors GTSAM lacks are in :mod:`iso.adjust.factors_ins`.
 
 Units are in the parameter names: ``_deg`` degrees at the boundary (converted to radians here), ``_m`` metres,
 ``_px`` pixels, ``_rad`` radians, ``_s`` seconds. A ``sigma_`` is a standard deviation.
@@ -14,8 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from iso.errors import InputError
-from iso.keys import boresight_key, bias_key, gnss_drift_key, gnss_shift_key, keys_of, lever_arm_key, point_key
-from iso.rotations import F_CV_PHOTO, boresight_from_paper_deg
+from iso.adjust.keys import boresight_key, bias_key, gnss_drift_key, gnss_shift_key, keys_of, lever_arm_key, point_key
+from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg
 
 ROBUST_KERNELS = ("huber", "cauchy")
 
@@ -161,14 +161,14 @@ def projection_factors(image_index, point_index, uv_px, sigma_px, calibrations, 
                        self_calibration: bool = False, cov_px2=None):
     """Projection factors for N image measurements -> ``gtsam.NonlinearFactorGraph`` of C++ factors.
 
-    ``image_index`` (N,), ``point_index`` (N,): which pose and which ground point (keys :func:`iso.keys.pose_key`,
-    :func:`iso.keys.point_key`). ``uv_px`` (N, 2): measured (distorted) pixels. ``sigma_px``: one σ or (N,).
+    ``image_index`` (N,), ``point_index`` (N,): which pose and which ground point (keys :func:`iso.adjust.keys.pose_key`,
+    :func:`iso.adjust.keys.point_key`). ``uv_px`` (N, 2): measured (distorted) pixels. ``sigma_px``: one σ or (N,).
     ``cov_px2`` (N, 2, 2) instead of ``sigma_px`` (then None): full covariances, e.g. of undistorted pixels
     (``Camera.calibration_for_graph``); a robust threshold is then scaled by each ``sqrt(trace / 2)``.
     ``calibrations``: one ``gtsam.Cal3DS2`` or one per camera; ``camera_of_image`` (n_images,) gives each image's
     camera and is needed with more than one. ``robust``: None, 'huber' or 'cauchy', with its threshold in pixels.
     Factors: ``GenericProjectionFactorCal3DS2`` with fixed intrinsics, or with ``self_calibration``
-    ``GeneralSFMFactor2Cal3DS2`` on :func:`iso.keys.calibration_key` of the camera.
+    ``GeneralSFMFactor2Cal3DS2`` on :func:`iso.adjust.keys.calibration_key` of the camera.
     """
     import gtsam
 

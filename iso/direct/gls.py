@@ -2,7 +2,7 @@
 
 N stacked m-vectors ``u_i + sum_k G_ik z_k``: an independent part per image (covariance C_i) and shared errors z_k
 (GCP survey errors seen by several images, INS bias states) entering each image through a gain G_ik. Used by the
-direct method's boresight (:mod:`iso.direct`) and lever arm (:mod:`iso.leverarm`). Dense: O((Nm)^3), fine for
+direct method's boresight (:mod:`iso.direct`) and lever arm (:mod:`iso.direct.leverarm`). Dense: O((Nm)^3), fine for
 calibration flights of hundreds of images.
 """
 

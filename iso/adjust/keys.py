@@ -252,4 +252,4 @@ def _check_type(values, key: int) -> None:
     try:
         getter(int(key))
     except RuntimeError:
-        raise InputError(f"{describe_key(key)} must hold a {family.value_type} (see iso.keys.insert_value)") from None
+        raise InputError(f"{describe_key(key)} must hold a {family.value_type} (see iso.adjust.keys.insert_value)") from None

@@ -2,7 +2,7 @@
 
 Per image ``l = R~_b^l^T (C_resection - X_gnss)`` (body axes), averaged by generalised least squares with the
 resection centre covariance (its GCP part shared between images), the GNSS sigma and the INS attitude noise
-through ``[l]x`` (:mod:`iso.gls`). :func:`combine_with_prior` merges it with a surveyed value.
+through ``[l]x`` (:mod:`iso.direct.gls`). :func:`combine_with_prior` merges it with a surveyed value.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iso.gls import Whitener, gls, sandwich, stacked_covariance
-from iso.rotations import skew
+from iso.direct.gls import Whitener, gls, sandwich, stacked_covariance
+from iso.geometry.rotations import skew
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
 """A terrain height grid (DEM) and the intersection of one viewing ray with it.
 
-Used by the check-point measurement when only one image sees a point (:mod:`iso.checkpoints`); the mesh variant
-(open3d raycasting) is :func:`iso.intersect.intersect_mesh`. The covariance of such a point is
-:func:`iso.intersect.terrain_point_cov`, which needs the surface normal this module returns.
+Used by the check-point measurement when only one image sees a point (:mod:`iso.georef.checkpoints`); the mesh variant
+(open3d raycasting) is :func:`iso.georef.intersect.intersect_mesh`. The covariance of such a point is
+:func:`iso.georef.intersect.terrain_point_cov`, which needs the surface normal this module returns.
 
 A DEM is either in the local frame (x east, y north, z up, metres) or in a CRS (its x, y; ellipsoidal heights):
 then every point of the ray is converted to the CRS with pyproj and compared with the grid there, so the
@@ -124,7 +124,7 @@ def intersect_dem(dem: DemGrid, origin_l, direction_l, *, frame=None, max_range_
     takes the first sign change of ``h_ray(s) - h_dem(s)`` and refines it by bisection to ``tol_m`` in range.
     Returns ``(xyz_l (3,), range_m, normal_l (3,))``, the normal being the DEM surface's upward unit normal at the
     hit in local axes; None if the ray leaves the grid (for a whole batch of samples) or passes ``max_range_m``.
-    ``frame`` (:class:`iso.frames.LocalFrame`) is needed for a DEM in a CRS.
+    ``frame`` (:class:`iso.geometry.frames.LocalFrame`) is needed for a DEM in a CRS.
     """
     O = np.asarray(origin_l, dtype=float).reshape(3)
     d = np.asarray(direction_l, dtype=float).reshape(3)
@@ -178,7 +178,7 @@ def dem_normal_l(dem: DemGrid, X_l, *, frame=None) -> np.ndarray:
 @dataclass(frozen=True)
 class TerrainMesh:
     """A triangle mesh of the terrain in the local frame: ``vertices_l`` (m, 3), ``triangles`` (k, 3) indices;
-    ``sigma_height_m`` its height error. Intersected by :func:`iso.intersect.intersect_mesh` (open3d)."""
+    ``sigma_height_m`` its height error. Intersected by :func:`iso.georef.intersect.intersect_mesh` (open3d)."""
 
     vertices_l: np.ndarray
     triangles: np.ndarray

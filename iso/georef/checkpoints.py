@@ -1,7 +1,7 @@
 """Check points: measure them from the oriented images, compare with the survey, summarise the accuracy.
 
 **Measurement** (:func:`measure_points`). Every check point seen by two or more images with an EO is measured by
-the weighted multi-ray forward intersection (:func:`iso.intersect.intersect_rays`), its covariance carrying the
+the weighted multi-ray forward intersection (:func:`iso.georef.intersect.intersect_rays`), its covariance carrying the
 pixel sigma, the EO covariance and the correlation the images share (calibration, INS bias:
 :meth:`iso.georef.EO.joint_cov`). A point seen by one image only is intersected with the terrain (a DEM or a mesh,
 when one is given). A point that cannot be measured is listed in ``skipped`` with the reason; never dropped silently.
@@ -83,8 +83,8 @@ class CheckPointErrors:
 
 def _terrain_hit(terrain, frame, O, d):
     """(xyz_l, range, normal) of one ray with a DemGrid or TerrainMesh, or None."""
-    from iso.dem import DemGrid, intersect_dem
-    from iso.intersect import intersect_mesh
+    from iso.georef.dem import DemGrid, intersect_dem
+    from iso.georef.intersect import intersect_mesh
 
     if isinstance(terrain, DemGrid):
         return intersect_dem(terrain, O, d, frame=frame)
@@ -95,10 +95,10 @@ def _terrain_hit(terrain, frame, O, d):
 def measure_points(block, eo, point_ids=None, *, terrain=None, role: str = "check") -> MeasuredPoints:
     """Measure surveyed points of ``block`` from the images of ``eo`` (:class:`iso.georef.EO`, same image order).
 
-    ``point_ids``: which points (default: every point of ``role``); ``terrain``: a :class:`iso.dem.DemGrid` or
-    :class:`iso.dem.TerrainMesh` for points seen by one image only (None: such points are skipped).
+    ``point_ids``: which points (default: every point of ``role``); ``terrain``: a :class:`iso.georef.dem.DemGrid` or
+    :class:`iso.georef.dem.TerrainMesh` for points seen by one image only (None: such points are skipped).
     """
-    from iso.intersect import intersect_rays, rays_from_pixels, terrain_point_cov
+    from iso.georef.intersect import intersect_rays, rays_from_pixels, terrain_point_cov
 
     if len(eo) != len(block.images) or np.any(eo.image_ids != block.images.ids):
         raise InputError("the EO does not belong to this project's images (different ids or order)")

@@ -11,7 +11,7 @@ every calibration image from the GCPs it sees, with an honest covariance.
   its survey sigma (east, north, up), and one ``GenericProjectionFactorCal3DS2`` per measurement with its pixel
   sigma. This is the rigorous model: the survey error of a GCP enters the pose covariance, and the cross-covariance
   pose/GCP says how the pose moves with a shift of that GCP, which couples images that share it
-  (:attr:`Resection.gain_rot_photo`). A camera with k3 goes through :meth:`iso.camera.Camera.calibration_for_graph`
+  (:attr:`Resection.gain_rot_photo`). A camera with k3 goes through :meth:`iso.geometry.camera.Camera.calibration_for_graph`
   (ideal pixels with their propagated 2x2 covariance).
 
 Pose covariance (``Resection.cov_pose``, 6x6): GTSAM's ``Pose3`` tangent, **rotation then translation**, both in
@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.keys import point_key, pose_key
-from iso.rotations import F_CV_PHOTO
+from iso.adjust.keys import point_key, pose_key
+from iso.geometry.rotations import F_CV_PHOTO
 
 #: Fewer GCPs than this in an image: no resection (the pose has 6 unknowns; 3 points leave up to 4 solutions).
 MIN_GCPS = 4
@@ -274,7 +274,7 @@ def resect_image(camera, uv_px, sigma_px, xyz_l, sigma_xyz_m, *, point_ids=None,
                  max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, start=None) -> Resection:
     """Resection of one image from n GCP measurements (module docstring).
 
-    ``camera``: :class:`iso.camera.Camera`; ``uv_px`` (n, 2): measured (distorted) pixels, FORMAT.md convention;
+    ``camera``: :class:`iso.geometry.camera.Camera`; ``uv_px`` (n, 2): measured (distorted) pixels, FORMAT.md convention;
     ``sigma_px`` (n,) or a scalar; ``xyz_l`` (n, 3): surveyed GCPs in the local frame; ``sigma_xyz_m`` (n, 3) or
     (3,): their survey sigmas along the local axes (east, north, up); ``start``: an optional approximate pose
     ``(R_c2l, C_l)`` (e.g. from the GNSS/INS), tried before the OpenCV starts. The solution is the refined start
@@ -361,7 +361,7 @@ def _check_covariance(cov_pose: np.ndarray, max_sigma_rot_deg: float, label: str
 
 # ------------------------------------------------------------------------------------------------- the block
 def resect_block(block, *, max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, cameras=None) -> BlockResections:
-    """Resect every image of ``block`` (:class:`iso.block.Block`) from its GCP measurements.
+    """Resect every image of ``block`` (:class:`iso.project.block.Block`) from its GCP measurements.
 
     ``cameras``: indices of the cameras whose images to resect (default: all). The GNSS/INS pose (with the mount's
     a-priori boresight and lever arm) is tried as the first start, before the OpenCV ones.
@@ -369,7 +369,7 @@ def resect_block(block, *, max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, cameras
     GCPs, or whose adjustment fails, are listed in ``skipped`` with the reason; a GCP measured twice in one image
     is an InputError (a data error, not a geometry problem).
     """
-    from iso.rotations import boresight_from_paper_deg
+    from iso.geometry.rotations import boresight_from_paper_deg
 
     obs, pts = block.observations, block.points
     mount_of = getattr(block.config, "mount_of", lambda c: block.config.mount)  # each camera's a priori mount

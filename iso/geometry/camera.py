@@ -30,7 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.rotations import F_CV_PHOTO, check_rotation, rot3_from_matrix
+from iso.geometry.rotations import F_CV_PHOTO, check_rotation, rot3_from_matrix
 
 #: Newton iterations allowed to invert the distortion (realistic lenses need 3-6).
 _UNDISTORT_MAX_ITER = 50

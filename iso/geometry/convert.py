@@ -1,6 +1,6 @@
 """Attitude conversions between conventions, CRSs and with a boresight (CONVENTIONS.md §1, §2c, §2f).
 
-An attitude is one of (file-order angle names in :data:`iso.rotations.CONVENTION_COLUMNS`):
+An attitude is one of (file-order angle names in :data:`iso.geometry.rotations.CONVENTION_COLUMNS`):
 
 * ``rph-ned``: roll, pitch, heading of the IMU body (FRD) to NED at the point, ``R_b^n``;
 * ``opk`` / ``pok``: Western omega-phi-kappa / the paper's phi-omega-kappa of the photogrammetric camera, to the
@@ -8,7 +8,7 @@ An attitude is one of (file-order angle names in :data:`iso.rotations.CONVENTION
   meridian convergence; ENU at the point for a geographic CRS; the ECEF axes for a geocentric one.
 
 Every conversion passes through ENU at the point P (``u``), where ``R_n^u = T`` and ``R_crs^u`` comes from
-:mod:`iso.frames`:
+:mod:`iso.geometry.frames`:
 
     body -> camera:    R_c^crs = R_u^crs(P) T R_b^n M B
     camera -> camera:  R_c'^crs' = R_u^crs'(P) R_crs^u(P) R_c^crs B
@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from iso import frames
+from iso.geometry import frames
 from iso.errors import InputError
-from iso.rotations import (
+from iso.geometry.rotations import (
     CONVENTION_COLUMNS, R_C2B_NADIR, T_NED_ENU, angles_deg_from_rot, boresight_from_paper_deg, check_rotation,
     paper_deg_from_boresight, rot_from_angles_deg,
 )

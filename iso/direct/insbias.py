@@ -8,14 +8,14 @@ between the images of a flight). Per body axis, in rad^2:
 * 'random-walk': ``sigma^2 + q^2 (min(t_i, t_j) - t0)`` (start spread sigma at ``t0``, then a walk of q);
 * 'none': no bias.
 
-The ISO adjustment models the same declaration as states in its factor graph (:mod:`iso.factors_ins`).
+The ISO adjustment models the same declaration as states in its factor graph (:mod:`iso.adjust.factors_ins`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from iso.block import BIAS_MODELS
+from iso.project.block import BIAS_MODELS
 from iso.errors import InputError
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iso.errors import InputError, NumericalError
-from iso.keys import check_graph_keys, describe_key
+from iso.adjust.keys import check_graph_keys, describe_key
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ def levenberg_marquardt(graph, values, *, max_iterations: int = 100, rel_tol: fl
     """Minimise ``graph.error`` from ``values`` -> ``(values, LMTrace)``; ``values`` itself is not modified.
 
     ``callback(record, values)`` is called after every accepted step. Raises InputError if the graph and the
-    Values do not fit (:func:`iso.keys.check_graph_keys`), NumericalError if the error is not finite, the linear
+    Values do not fit (:func:`iso.adjust.keys.check_graph_keys`), NumericalError if the error is not finite, the linear
     solve fails, or (with ``require_convergence``) ``max_iterations`` pass without convergence. When no damped step
     can lower the error any more (damping above ``lambda_max``) the point is a minimum to rounding: converged.
     """
