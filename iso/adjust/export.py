@@ -12,45 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from iso.geometry.rotations import exp_so3, opk_deg_from_rot, wrap_deg
+from iso.geometry.frames import eo_in_crs as frames_eo_in_crs
 
-_JAC_STEP_RAD = 1e-6
-
-
-def _opk(R: np.ndarray) -> np.ndarray:
-    return np.column_stack(opk_deg_from_rot(R))
-
-
-def opk_jacobian_deg(R_c2g: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) d(omega, phi, kappa in deg) / d(right rotation vector in camera axes, rad) at each ``R_c2g``."""
-    J = np.empty((len(R_c2g), 3, 3))
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = _JAC_STEP_RAD
-        J[:, :, j] = wrap_deg(_opk(R_c2g @ exp_so3(d)) - _opk(R_c2g @ exp_so3(-d))) / (2 * _JAC_STEP_RAD)
-    return J
 
 
 def eo_in_crs(block, result, crs: str | None = None) -> dict:
     """-> {'image_ids', 'xyz_crs' (N, 3), 'opk_deg' (N, 3), 'sigma_xyz_m' (N, 3) or None, 'sigma_opk_deg' or None}
-    for ``crs`` (default: the project's output CRS)."""
-    crs = crs or block.config.report_crs
-    frame = block.frame
-    xyz = frame.crs_from_local(crs, result.C_l)
-    R_g2l = frame.R_crs2l(crs, xyz)
-    R_c2g = np.swapaxes(R_g2l, -1, -2) @ result.R_c2l
-    out = {"image_ids": result.image_ids, "xyz_crs": xyz, "opk_deg": _opk(R_c2g), "sigma_xyz_m": None,
-           "sigma_opk_deg": None}
-    if result.pose_cov is not None:
-        cov_rot = result.pose_cov[:, :3, :3]
-        cov_pos = result.pose_cov[:, 3:, 3:]
-        R_l2g = np.swapaxes(R_g2l, -1, -2)
-        cov_g = R_l2g @ cov_pos @ np.swapaxes(R_l2g, -1, -2)
-        J = opk_jacobian_deg(R_c2g)
-        cov_opk = J @ cov_rot @ np.swapaxes(J, -1, -2)
-        out["sigma_xyz_m"] = np.sqrt(np.einsum("nii->ni", cov_g))
-        out["sigma_opk_deg"] = np.sqrt(np.einsum("nii->ni", cov_opk))
-    return out
+    for ``crs`` (default: the project's output CRS); :func:`iso.geometry.frames.eo_in_crs`."""
+    eo = frames_eo_in_crs(block.frame, crs or block.config.report_crs, result.R_c2l, result.C_l, result.pose_cov)
+    return {"image_ids": result.image_ids, "xyz_crs": eo["xyz"], "opk_deg": eo["angles_deg"],
+            "sigma_xyz_m": eo["sigma_xyz_m"], "sigma_opk_deg": eo["sigma_angles_deg"]}
 
 
 #: sigma0 is called inconsistent with the declared sigmas when chi2 lies this many of its standard deviations,

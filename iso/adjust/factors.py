@@ -9,15 +9,11 @@ Units are in the parameter names: ``_deg`` degrees at the boundary (converted to
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
+from iso.adjust.keys import bias_key, gnss_drift_key, gnss_shift_key, keys_of, point_key
+from iso.adjust.options import ROBUST_KERNELS
 from iso.errors import InputError
-from iso.adjust.keys import boresight_key, bias_key, gnss_drift_key, gnss_shift_key, keys_of, lever_arm_key, point_key
-from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg
-
-ROBUST_KERNELS = ("huber", "cauchy")
 
 
 # ---------------------------------------------------------------------------------------------- noise models
@@ -60,29 +56,6 @@ def _vec3(x, name: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------- boresight
-def boresight_cv_from_paper_deg(ax_deg: float, ay_deg: float, az_deg: float) -> np.ndarray:
-    """The paper's boresight angles -> B in CV camera axes, ``F B_paper F`` (exact), the value of a boresight key.
-
-    Its rotation vector is ``F Log(B_paper)``, to first order (ax, ay, -az) in radians (CONVENTIONS.md §2f).
-    """
-    return F_CV_PHOTO @ boresight_from_paper_deg(ax_deg, ay_deg, az_deg) @ F_CV_PHOTO
-
-
-def boresight_prior(camera: int, boresight_paper_deg, sigma_deg):
-    """Prior on the boresight of ``camera``: ``PriorFactorRot3`` at ``F B_paper F`` (CV camera axes).
-
-    ``boresight_paper_deg``: (ax, ay, az) in the paper's convention; ``sigma_deg``: one σ or 3, per paper angle.
-    GTSAM measures the prior's error as ``Log(B_prior^T B)`` in CV camera axes, whose components are to first
-    order (dax, day, -daz): the paper angles' σ apply to them one for one.
-    """
-    import gtsam
-
-    ax, ay, az = _vec3(boresight_paper_deg, "boresight_paper_deg")
-    prior = gtsam.Rot3(boresight_cv_from_paper_deg(ax, ay, az))
-    sigmas = np.radians(sigmas3(sigma_deg, "boresight sigma_deg"))
-    return gtsam.PriorFactorRot3(boresight_key(camera), prior, diagonal_noise(sigmas))
-
-
 # ---------------------------------------------------------------------------------------------------- priors
 def gcp_prior(j: int, X_l, sigma_enu_m):
     """Prior on ground point ``j`` at its surveyed local coordinates ``X_l`` (m) with σ (east, north, up) in m."""
@@ -90,14 +63,6 @@ def gcp_prior(j: int, X_l, sigma_enu_m):
 
     return gtsam.PriorFactorPoint3(point_key(j), _vec3(X_l, "X_l"),
                                    diagonal_noise(sigmas3(sigma_enu_m, "GCP sigma_enu_m")))
-
-
-def lever_arm_prior(camera: int, lever_arm_m, sigma_m):
-    """Prior on the lever arm of ``camera`` (body FRD axes, m: camera centre minus GNSS/INS reference point)."""
-    import gtsam
-
-    return gtsam.PriorFactorPoint3(lever_arm_key(camera), _vec3(lever_arm_m, "lever_arm_m"),
-                                   diagonal_noise(sigmas3(sigma_m, "lever arm sigma_m")))
 
 
 def gnss_shift_prior(strip: int, sigma_m, shift_m=(0.0, 0.0, 0.0)):
@@ -242,12 +207,3 @@ def projection_factors(image_index, point_index, uv_px, sigma_px, calibrations, 
     return graph
 
 
-def add_all(graph, factors: Sequence) -> None:
-    """Add factors (single factors or whole graphs) to ``graph``."""
-    import gtsam
-
-    for f in factors:
-        if isinstance(f, gtsam.NonlinearFactorGraph):
-            graph.push_back(f)
-        else:
-            graph.add(f)

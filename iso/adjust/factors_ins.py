@@ -24,7 +24,7 @@ Noise of the attitude factor: the INS σ of (roll, pitch, heading) are used as t
 (x, y, z). This small-angle identification is exact for a level body: a perturbation (dr, dp, dh) of the Euler
 angles is the body rotation ``E (dr, dp, dh)`` with ``E = [[1, 0, -sin p], [0, cos r, sin r cos p], [0, -sin r,
 cos r cos p]]`` (the Euler kinematic matrix), which is I at r = p = 0. At a few degrees of roll or pitch the
-heading σ leaks into the other axes by sin(angle); :func:`attitude_cov_body_rad2` gives the full covariance.
+heading σ leaks into the other axes by sin(angle); the 'euler' reading of :func:`iso.geometry.rotations.attitude_cov_body` gives the full covariance.
 """
 
 from __future__ import annotations
@@ -46,19 +46,6 @@ def mount_cv(R_c2b_mount, checked: bool = False) -> np.ndarray:
 
 def _rotation(R, name: str, checked: bool) -> np.ndarray:
     return np.asarray(R, dtype=float) if checked else check_rotation(R, name)
-
-
-def attitude_cov_body_rad2(sigma_rph_deg, roll_deg: float, pitch_deg: float) -> np.ndarray:
-    """INS σ of (roll, pitch, heading), degrees -> covariance (rad²) of the body-axes attitude error at (r, p).
-
-    Exact first-order propagation through the Euler kinematic matrix E (module docstring): ``E diag(σ²) E^T``.
-    """
-    s = np.radians(sigmas3(sigma_rph_deg, "attitude sigma_rph_deg"))
-    r, p = np.radians(roll_deg), np.radians(pitch_deg)
-    E = np.array([[1.0, 0.0, -np.sin(p)],
-                  [0.0, np.cos(r), np.sin(r) * np.cos(p)],
-                  [0.0, -np.sin(r), np.cos(r) * np.cos(p)]])
-    return E @ np.diag(s**2) @ E.T
 
 
 # ------------------------------------------------------------------------------------------ the mathematics

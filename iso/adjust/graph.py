@@ -18,7 +18,8 @@ from iso.adjust.factors import (bias_prior, bias_random_walk, covariance_noise, 
                          gnss_shift_prior, projection_factors)
 from iso.adjust.factors_ins import gnss_position_factor, imu_attitude_factor, rig_factor
 from iso.adjust.keys import boresight_key, calibration_key, lever_arm_key
-from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation, log_so3, rot_from_angles_deg
+from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, check_rotation
+from iso.geometry.rotations import attitude_cov_body as rotations_attitude_cov_body
 from iso.adjust.layout import P_PAPER_TO_CV, mounts_c2b
 from iso.adjust.values import cal3ds2_from_camera, uses_ideal_pixels
 
@@ -30,9 +31,6 @@ FACTOR_KINDS = ("projection_gcp", "projection_tie", "attitude", "gnss", "rig", "
 HELD_SKEW_PX = 1e-4
 HELD_DISTORTION = 1e-5
 HELD_FY_MINUS_FX_PX = 1e-4
-#: Axis (x, y, z) each attitude column turns about: body axes for rph-ned, camera axes for opk and pok.
-_AXIS_OF_COLUMN = {"rph-ned": [0, 1, 2], "opk": [0, 1, 2], "pok": [1, 0, 2]}
-_EULER_STEP_DEG = 1e-4
 
 
 @dataclass(frozen=True)
@@ -56,30 +54,13 @@ def fixed_boresight_cv(layout, camera: int):
 
 
 def attitude_cov_body(block, layout) -> np.ndarray:
-    """(N, 3, 3) covariance (rad²) of each image's INS attitude error as a body-axes rotation vector.
-
-    'axes': rph-ned σ are body x, y, z; opk/pok σ are of the camera axes the angles turn about (omega x, phi y,
-    kappa z), mapped by the mount ``M diag M^T``. 'euler': ``J diag(σ²) J^T`` with J the right-perturbation
-    Jacobian of the convention at the image's angles (central differences), mapped by M for camera conventions.
-    """
+    """(N, 3, 3) covariance (rad²) of each image's INS attitude error as a body-axes rotation vector, read as
+    ``layout.attitude_noise`` says ('axes' or 'euler'): :func:`iso.geometry.rotations.attitude_cov_body`, each
+    image through its own camera's nominal mount."""
     imgs, cfg = block.images, block.config
-    convention = cfg.gnss_ins.attitude
     M = mounts_c2b(cfg)[np.asarray(imgs.camera)]  # (N, 3, 3): each image's camera's nominal mount
-    s2 = np.radians(imgs.sigma_attitude_deg) ** 2
-    if layout.attitude_noise == "axes":
-        J = np.broadcast_to(np.eye(3)[:, _AXIS_OF_COLUMN[convention]], (len(s2), 3, 3))
-    else:
-        a = np.asarray(imgs.angles_deg, dtype=float)
-        R0T = np.swapaxes(rot_from_angles_deg(convention, *a.T), -1, -2)
-        J = np.empty((len(a), 3, 3))
-        for col in range(3):
-            step = np.zeros(3)
-            step[col] = _EULER_STEP_DEG
-            Rp, Rm = (rot_from_angles_deg(convention, *(a + sgn * step).T) for sgn in (1.0, -1.0))
-            J[:, :, col] = (log_so3(R0T @ Rp) - log_so3(R0T @ Rm)) / np.radians(2.0 * _EULER_STEP_DEG)
-    if convention != "rph-ned":
-        J = M @ J
-    return J @ (s2[:, :, None] * np.swapaxes(J, -1, -2))
+    angles = np.asarray(imgs.angles_deg, dtype=float) if layout.attitude_noise == "euler" else None
+    return rotations_attitude_cov_body(cfg.gnss_ins.attitude, imgs.sigma_attitude_deg, M, angles)
 
 
 def attitude_factors(block, layout) -> list:

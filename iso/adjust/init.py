@@ -4,9 +4,9 @@
   axes, CONVENTIONS.md §2f).
 * Tie points triangulated from those poses by linear multi-ray intersection: the point nearest to all its rays in
   the least-squares sense, ``sum_i (I - d_i d_i^T) (X - C_i) = 0`` with the unit rays ``d_i`` of the
-  measurements (undistorted by the camera model). A tie point whose rays are nearly parallel (largest ray angle
-  below :data:`MIN_RAY_ANGLE_DEG`), or that falls behind one of its cameras, cannot be initialised: it is returned
-  in ``dropped`` (and :func:`iso.adjust.pipeline.adjust_block` leaves it out and reports it).
+  measurements (undistorted by the camera model; :func:`iso.geometry.rays.triangulate_rays`). A tie point whose
+  rays are nearly parallel (largest ray angle below :data:`iso.geometry.rays.MIN_RAY_ANGLE_DEG`), or that falls
+  behind one of its cameras, cannot be initialised: it is returned in ``dropped`` (and :func:`iso.adjust.pipeline.adjust_block` leaves it out and reports it).
 * GCPs at their surveyed coordinates; bias states and GNSS shifts zero; intrinsics as the project says.
 """
 
@@ -16,11 +16,8 @@ import numpy as np
 
 from iso.adjust.layout import mounts_c2b
 from iso.adjust.values import BlockState
+from iso.geometry.rays import triangulate_rays
 from iso.geometry.rotations import boresight_from_paper_deg
-
-#: Smallest intersection angle (deg) that gives a tie point a usable initial depth.
-MIN_RAY_ANGLE_DEG = 0.5
-
 
 def initial_poses(block, layout) -> tuple[np.ndarray, np.ndarray]:
     """(R_c2l (N, 3, 3), C_l (N, 3)) from the INS attitude, the GNSS position and the a priori mount."""
@@ -33,25 +30,6 @@ def initial_poses(block, layout) -> tuple[np.ndarray, np.ndarray]:
     R_c2l = imgs.R_b2l @ M[cam] @ B0[cam]
     C_l = imgs.position_l + np.einsum("nij,nj->ni", imgs.R_b2l, lever0[cam])
     return R_c2l, C_l
-
-
-def triangulate_rays(C_obs: np.ndarray, d_obs: np.ndarray, point: np.ndarray, n_points: int):
-    """Least-squares intersection of rays ``C + s d`` grouped by ``point`` -> (X (P, 3), ok (P,) bool).
-
-    ``ok`` is False where the rays are too close to parallel (smallest eigenvalue of ``sum (I - d d^T)`` below
-    ``1 - cos(MIN_RAY_ANGLE_DEG)``, the value for two rays at that angle) or the point lies behind a ray.
-    """
-    P = np.eye(3) - d_obs[:, :, None] * d_obs[:, None, :]
-    Pc = np.einsum("nij,nj->ni", P, C_obs)
-    A = np.stack([np.bincount(point, weights=P[:, i, j], minlength=n_points)
-                  for i in range(3) for j in range(3)], -1).reshape(n_points, 3, 3)
-    b = np.stack([np.bincount(point, weights=Pc[:, i], minlength=n_points) for i in range(3)], -1)
-    ok = np.linalg.eigvalsh(A)[:, 0] > 1.0 - np.cos(np.radians(MIN_RAY_ANGLE_DEG))
-    X = np.zeros((n_points, 3))
-    X[ok] = np.linalg.solve(A[ok], b[ok][:, :, None])[:, :, 0]
-    ahead = np.einsum("ni,ni->n", X[point] - C_obs, d_obs) > 0
-    behind = np.bincount(point, weights=~ahead, minlength=n_points) > 0
-    return X, ok & ~behind
 
 
 def camera_rays(block, layout) -> np.ndarray:

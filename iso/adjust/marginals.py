@@ -18,9 +18,8 @@ import numpy as np
 from iso.errors import NumericalError
 from iso.adjust.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
                       lever_arm_key, parse_key)
-from iso.geometry.rotations import F_CV_PHOTO, exp_so3, paper_deg_from_boresight
+from iso.geometry.rotations import F_CV_PHOTO
 
-_JAC_STEP_RAD = 1e-6
 
 
 def shared_keys(layout) -> list[int]:
@@ -223,21 +222,6 @@ def recover_covariances(bayes_tree, values, wanted, extra=()) -> tuple[dict, dic
             if _clique_id(child) in needed:
                 stack.append((child, at, cov))
     return cov_out, cross_out
-
-
-def paper_jacobian_deg(B_photo: np.ndarray) -> np.ndarray:
-    """d(paper angles ax, ay, az in deg) / d(rotation vector of B_cv's right perturbation, rad) at B (3, 3).
-
-    ``B_cv Exp(d) = F B F Exp(d)`` means ``B Exp(F d)`` in photogrammetric camera axes; central differences.
-    """
-    J = np.empty((3, 3))
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = _JAC_STEP_RAD
-        plus = paper_deg_from_boresight(B_photo @ exp_so3(F_CV_PHOTO @ d))
-        minus = paper_deg_from_boresight(B_photo @ exp_so3(-F_CV_PHOTO @ d))
-        J[:, j] = (np.array(plus) - np.array(minus)) / (2 * _JAC_STEP_RAD)
-    return J
 
 
 def pose_covariance_photo(cov_tangent: np.ndarray, R_k2l: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from iso.adjust.graph import FACTOR_KINDS, build_graph
 from iso.adjust.init import camera_rays, initial_state, undetermined
 from iso.adjust.layout import make_layout, mount_of
-from iso.adjust.marginals import (correlation, joint_covariance, key_dims, paper_jacobian_deg, pose_covariance_photo,
+from iso.adjust.marginals import (correlation, joint_covariance, key_dims, pose_covariance_photo,
                                   recover_covariances, shared_keys)
 from iso.adjust.options import AdjustOptions
 from iso.adjust.residuals import degrees_of_freedom, residuals_by_type
@@ -25,7 +25,7 @@ from iso.adjust.values import state_from_values, values_from_state
 from iso.errors import InputError
 from iso.adjust.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
                       lever_arm_key, parse_key, pose_key)
-from iso.geometry.rotations import F_CV_PHOTO, paper_deg_from_boresight
+from iso.geometry.rotations import F_CV_PHOTO, angle_jacobian_deg, paper_deg_from_boresight
 
 #: Intrinsics reported with self-calibration: (fx, u0, v0) in the Cal3DS2 tangent (fx, fy, s, u0, v0, k1..p2).
 _INTRINSICS = [0, 3, 4]
@@ -63,7 +63,8 @@ def _boundary_jacobian(keys, values, state):
     for key, d in zip(keys, key_dims(values, keys)):
         family, index = parse_key(key)
         if family.name == "boresight":
-            blocks.append(paper_jacobian_deg(state.boresight[index]))
+            # d(paper angles) / d(B_cv's right perturbation): B_cv Exp(d) = F B F Exp(d) is B Exp(F d) in photo axes
+            blocks.append(angle_jacobian_deg("boresight", state.boresight[index]) @ F_CV_PHOTO)
         elif family.name == "calibration":
             blocks.append(np.eye(d)[_INTRINSICS])
         elif family.name == "bias":

@@ -46,10 +46,11 @@ at 100 m changes the covariance by ~1e-4 relative, far below the statistical unc
 When it fails (no convergence within ``max_iterations``, or no damped step lowers the error), the error says what
 the loop saw and, through ``explain``, which measurements carry the largest residuals.
 
-Why not :func:`iso.adjust.optimize.levenberg_marquardt`: it orders by unconstrained COLAMD and discards its factorisation,
-so the marginal would cost a second linearisation and elimination (about 13% of the solve at 1,600 images,
-measured). The trace uses its records (:class:`iso.adjust.optimize.LMIteration`, :class:`iso.adjust.optimize.LMTrace`). GTSAM's
-own optimiser is slow with Python CustomFactors (see :mod:`iso.adjust.optimize`).
+Why not a textbook LM loop (the tests keep one as a reference, tests/unit/lm_reference.py): it orders by
+unconstrained COLAMD and discards its factorisation, so the marginal would cost a second linearisation and
+elimination (about 13% of the solve at 1,600 images, measured). GTSAM's own optimiser is slow with Python
+CustomFactors (measured: 400 images, 0.49 s vs 1.27 s with ``gtsam.LevenbergMarquardtOptimizer``). The trace of a
+solve is :class:`LMTrace`, one :class:`LMIteration` per step.
 """
 
 from __future__ import annotations
@@ -63,7 +64,30 @@ import numpy as np
 
 from iso.errors import InputError, NumericalError
 from iso.adjust.keys import check_graph_keys, describe_key
-from iso.adjust.optimize import LMIteration, LMTrace
+
+@dataclass(frozen=True)
+class LMIteration:
+    """One accepted (or final rejected) step: error after it, damping used, step norm, rejected trials."""
+
+    iteration: int
+    error: float
+    damping: float
+    step_norm: float
+    rejected_trials: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class LMTrace:
+    """The history of one optimisation. ``reason`` says why it stopped."""
+
+    initial_error: float
+    final_error: float
+    iterations: tuple[LMIteration, ...]
+    converged: bool
+    reason: str
+    time_s: float
+
 
 #: Marquardt-scaled damping below which the step is taken undamped (Gauss-Newton), and above which the loop gives up.
 LAMBDA_MIN = 1e-7

@@ -53,6 +53,7 @@ import numpy as np
 from iso.adjust.init import camera_rays
 from iso.adjust.layout import mounts_c2b
 from iso.errors import InputError
+from iso.geometry.rays import ray_normal_equations
 from iso.geometry.rotations import paper_deg_from_boresight
 
 #: Relative weight of the height prior that holds a point with nearly parallel rays (fraction of its rays' mean
@@ -145,14 +146,8 @@ def intersect(C: np.ndarray, d: np.ndarray, point: np.ndarray, n_points: int, w:
     ``z_prior`` a height prior of :data:`HEIGHT_PRIOR_RELATIVE` of each point's mean ray information holds points
     whose rays are nearly parallel (the others barely move). A point whose rays all have zero weight is
     intersected with unit weights; one with no ray at all is returned at the origin (it is not used)."""
-    P = (np.eye(3) - d[:, :, None] * d[:, None, :])
     total = np.bincount(point, weights=w, minlength=n_points)
-    w = np.where(total[point] > 0, w, 1.0)
-    Pw = P * w[:, None, None]
-    Pc = np.einsum("nij,nj->ni", Pw, C)
-    A = np.stack([np.bincount(point, weights=Pw[:, i, j], minlength=n_points) for i in range(3) for j in range(3)],
-                 -1).reshape(n_points, 3, 3)
-    b = np.stack([np.bincount(point, weights=Pc[:, i], minlength=n_points) for i in range(3)], -1)
+    A, b = ray_normal_equations(C, d, point, n_points, np.where(total[point] > 0, w, 1.0))
     trace = np.trace(A, axis1=1, axis2=2)
     if z_prior is not None:
         wz = HEIGHT_PRIOR_RELATIVE * trace / 2.0

@@ -128,7 +128,7 @@ def run_angles(args) -> int:
 
 
 def run_table(args) -> int:
-    from iso.geometry.convert import convert_table, read_attitude_table, write_attitude_table
+    from iso.project.attitudes import convert_table, read_attitude_table, write_attitude_table
 
     if args.out.resolve() == args.input.resolve():
         raise InputError("--out must differ from the input file (input files are never modified)",

@@ -13,9 +13,9 @@ May import: :mod:`iso.geometry`, :mod:`iso.project`, :mod:`iso.adjust.keys` (the
 
 from iso.direct.calibration import (ESTIMATORS, LEVER_ARM_MODES, P_PAPER, BoresightEstimate, DirectCalibration,
                                     RotationPairs, boresight_rigorous, boresight_small_angle, calibrate_direct,
-                                    chordal_mean, ins_cov_body, paper_equations)
+                                    chordal_mean, paper_equations)
 from iso.direct.insbias import ins_bias_nuisance
 
 __all__ = ["ESTIMATORS", "LEVER_ARM_MODES", "P_PAPER", "BoresightEstimate", "DirectCalibration", "RotationPairs",
            "boresight_rigorous", "boresight_small_angle", "calibrate_direct", "chordal_mean", "ins_bias_nuisance",
-           "ins_cov_body", "paper_equations"]
+           "paper_equations"]

@@ -16,7 +16,7 @@ with unit weights, ``a = (sum A_i^T A_i)^-1 sum A_i^T L_i`` (eq. 4) = ``P mean(y
 tangent space (``B <- B Exp(d)``, photogrammetric camera axes), no small-angle assumption.
 
 **Error model, and why the covariance is honest.** INS: ``R~_b^l = R_b^l Exp(n)``, n in body axes, white with
-the attitude sigmas (:func:`ins_cov_body`) plus the bias the project declares (``[gnss_ins].attitude_bias``:
+the attitude sigmas (:func:`iso.geometry.rotations.attitude_cov_body`) plus the bias the project declares (``[gnss_ins].attitude_bias``:
 strip offsets or a random walk, :func:`ins_bias_nuisance`). Resection: ``R^_c^l = R_c^l Exp(e)``, e in camera
 axes. Then ``B_i = B Exp(e_i - B^T M^T n_i)`` to first order. The resection error has a part from the pixel noise
 (independent between images) and a part from the GCP survey errors, which images that see the same GCP share:
@@ -37,11 +37,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from iso.adjust.options import LEVER_ARM_MODES
 from iso.errors import InputError, NumericalError
 from iso.direct.gls import Whitener, gls, sandwich, stacked_covariance
 from iso.direct.insbias import ins_bias_nuisance
 from iso.direct.leverarm import LeverArmEstimate, combine_with_prior, lever_arm_two_step
-from iso.geometry.rotations import boresight_from_paper_deg, check_rotation, exp_so3, log_so3, paper_deg_from_boresight, skew
+from iso.geometry.rotations import (angle_jacobian_deg, attitude_cov_body, boresight_from_paper_deg, check_rotation,
+                                    exp_so3, log_so3, paper_deg_from_boresight, skew)
 
 if TYPE_CHECKING:  # calibrate_direct imports iso.direct.resection when it runs; the annotation only names it
     from iso.direct.resection import BlockResections
@@ -50,7 +52,6 @@ if TYPE_CHECKING:  # calibrate_direct imports iso.direct.resection when it runs;
 P_PAPER = np.diag([1.0, -1.0, 1.0])
 _GN_MAX_ITERATIONS = 50
 _GN_STEP_TOL_RAD = 1e-13
-_JAC_STEP_RAD = 1e-7
 
 
 # ------------------------------------------------------------------------------------------------- inputs
@@ -131,28 +132,6 @@ class BoresightEstimate:
         return np.sqrt(np.diag(self.cov_deg2))
 
 
-#: Camera axis (x, y, z) of each attitude column, for the opk / pok conventions (first order, near nadir).
-_CAMERA_AXIS_OF_COLUMN = {"opk": (0, 1, 2), "pok": (1, 0, 2)}
-
-
-def ins_cov_body(convention: str, sigma_deg, R_c2b) -> np.ndarray:
-    """Covariance (N, 3, 3) rad^2 of the white INS attitude error, right perturbation in body axes.
-
-    As DESIGN.md (and the ISO factors) take it: for 'rph-ned' the roll, pitch, heading sigmas are those of body
-    x, y, z; for 'opk'/'pok' the angle sigmas are those of the camera axes about which each angle turns (omega x,
-    phi y, kappa z), mapped to body axes by the mount, ``M diag M^T``.
-    """
-    s2 = np.radians(np.atleast_2d(np.asarray(sigma_deg, dtype=float))) ** 2
-    if convention == "rph-ned":
-        return np.einsum("na,ab->nab", s2, np.eye(3))
-    if convention not in _CAMERA_AXIS_OF_COLUMN:
-        raise InputError(f"unknown attitude convention {convention!r}")
-    s2_cam = np.empty_like(s2)
-    s2_cam[:, list(_CAMERA_AXIS_OF_COLUMN[convention])] = s2
-    M = np.asarray(R_c2b, dtype=float)
-    return M @ np.einsum("na,ab->nab", s2_cam, np.eye(3)) @ M.T
-
-
 # ---------------------------------------------------------------------------------------------- rotations
 def _jl_inv(phi: np.ndarray) -> np.ndarray:
     """Inverse left Jacobian of SO(3): ``Log(Exp(a) Exp(phi)) ~ phi + J_l^-1(phi) a``."""
@@ -164,12 +143,7 @@ def _jl_inv(phi: np.ndarray) -> np.ndarray:
 
 def _paper_angles_and_cov(B: np.ndarray, cov_rotvec: np.ndarray):
     """(ax, ay, az) deg of B and the covariance of those angles from that of B's right perturbation."""
-    J = np.empty((3, 3))
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = _JAC_STEP_RAD
-        J[:, j] = (np.array(paper_deg_from_boresight(B @ exp_so3(d)))
-                   - np.array(paper_deg_from_boresight(B @ exp_so3(-d)))) / (2.0 * _JAC_STEP_RAD)
+    J = angle_jacobian_deg("boresight", B)
     return np.array(paper_deg_from_boresight(B)), J @ cov_rotvec @ J.T
 
 
@@ -294,7 +268,8 @@ def boresight_rigorous(pairs: RotationPairs, R_c2b, *, weighted: bool = True) ->
 
 # ---------------------------------------------------------------------------------------------------- block
 ESTIMATORS = ("rigorous", "small-angle")
-LEVER_ARM_MODES = ("auto", "estimate", "mount")
+#: The old word for the lever-arm mode ``'fixed'``, still accepted (release 0.1).
+LEVER_ARM_ALIASES = {"mount": "fixed"}
 
 
 @dataclass(frozen=True)
@@ -304,7 +279,7 @@ class DirectCalibration:
     ``boresight`` is the estimator named by ``estimator``; the other one is kept for comparison. ``lever_arm_m``
     and ``lever_arm_cov_m2`` are the two-step estimate (``lever_arm_source = 'estimated'``), that estimate combined
     with the mount's prior (``'combined'``; the two-step estimate alone stays in ``lever_arm``) or the mount's value
-    (``'mount'``, covariance from its sigma).
+    (``'mount'``, covariance from its sigma; lever-arm mode ``'fixed'``).
     """
 
     camera: str
@@ -378,7 +353,8 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
     Resects every image of that camera (:func:`iso.direct.resection.resect_block`; skipped images are listed in
     ``result.resections.skipped``), then estimates the boresight by the paper's small-angle least squares (unit
     weights unless ``small_angle_weighted``) and by rigorous rotation averaging, ``estimator`` choosing the result.
-    ``lever_arm``: 'estimate' (two-step alone), 'mount' (keep the project's value), 'auto' (the two-step
+    ``lever_arm`` (:data:`iso.adjust.options.LEVER_ARM_MODES`, the same words as the ISO adjustment):
+    'estimate' (two-step alone), 'fixed' (keep the project's value; 'mount' is its old name), 'auto' (the two-step
     estimate combined with the mount's value as a prior of ``lever_arm_sigma_m`` per axis, so a surveyed lever arm
     is not replaced by the resections' far weaker one; the mount's value when that sigma is 0).
     """
@@ -386,6 +362,7 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
 
     if estimator not in ESTIMATORS:
         raise InputError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    lever_arm = LEVER_ARM_ALIASES.get(lever_arm, lever_arm)
     if lever_arm not in LEVER_ARM_MODES:
         raise InputError(f"lever_arm must be one of {LEVER_ARM_MODES}, got {lever_arm!r}")
     cfg = block.config
@@ -425,7 +402,7 @@ def calibrate_direct(block, *, camera: str | None = None, estimator: str = "rigo
                                             float(np.min(imgs.time_s)))
     pairs = RotationPairs(
         image_ids=imgs.ids[idx], R_b2l=imgs.R_b2l[idx], R_c2l=np.stack([r.R_c2l for r in res.resections]),
-        cov_ins_body=ins_cov_body(gi.attitude, imgs.sigma_attitude_deg[idx], M),
+        cov_ins_body=attitude_cov_body(gi.attitude, imgs.sigma_attitude_deg[idx], M),
         cov_res_photo=np.stack([r.cov_rot_photo for r in res.resections]), gain_gcp=gain, cov_gcp=cov_gcp,
         ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
     small = boresight_small_angle(pairs, M, weighted=small_angle_weighted)

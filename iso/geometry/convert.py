@@ -22,9 +22,6 @@ the input as the true camera and removes it. All functions are vectorised over N
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
-
 import numpy as np
 
 from iso.geometry import frames
@@ -36,11 +33,10 @@ from iso.geometry.rotations import (
 
 BODY = "rph-ned"
 CAMERA_CONVENTIONS = ("opk", "pok")
-#: Columns an attitude table may carry besides image, x, y, z and the angles; copied to the output unchanged.
-PASSTHROUGH_COLUMNS = ("time_s", "strip", "camera", "sigma_x_m", "sigma_y_m", "sigma_z_m")
 
 
-def _convention(name: str, what: str) -> str:
+def convention_name(name: str, what: str) -> str:
+    """``name`` if it is an attitude convention, else an InputError saying which one (``what``: input, output)."""
     if name not in CONVENTION_COLUMNS:
         raise InputError(f"unknown {what} convention {name!r}; expected one of {', '.join(CONVENTION_COLUMNS)}")
     return name
@@ -77,15 +73,15 @@ def convert_rotations(R_in, from_convention: str, to_convention: str, *, lat_deg
     none); see the module docstring for which way B goes. The position and the CRSs are needed only where the
     frames differ: a camera -> camera conversion in one CRS needs neither.
     """
-    from_body = _convention(from_convention, "input") == BODY
-    to_body = _convention(to_convention, "output") == BODY
+    from_body = convention_name(from_convention, "input") == BODY
+    to_body = convention_name(to_convention, "output") == BODY
     R = check_rotation(R_in, "input rotation")
     Bm = np.eye(3) if B is None else check_rotation(B, "boresight")
     if from_body and to_body:
         if B is not None:
             raise InputError("a boresight needs a camera convention (opk or pok) on at least one side")
         return R.copy()
-    if not from_body and not to_body and (to_crs is None or from_crs is None or _same_crs(from_crs, to_crs)):
+    if not from_body and not to_body and (to_crs is None or from_crs is None or same_crs(from_crs, to_crs)):
         return R @ Bm  # one frame: only the angle convention changes
     if not from_body and from_crs is None:
         raise InputError(f"{from_convention} input needs from_crs: camera angles refer to a CRS's local axes")
@@ -105,7 +101,8 @@ def convert_rotations(R_in, from_convention: str, to_convention: str, *, lat_deg
     return _swap(_R_crs2enu(to_crs, lat_deg, lon_deg)) @ R_c2u
 
 
-def _same_crs(a, b) -> bool:
+def same_crs(a, b) -> bool:
+    """Whether two CRS definitions are the same CRS."""
     return frames.parse_crs(a) == frames.parse_crs(b)
 
 
@@ -121,7 +118,7 @@ def convert_angles_deg(angles_deg, from_convention: str, to_convention: str, *, 
         raise InputError(f"angles must have shape (3,) or (N, 3), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise InputError("angles must be finite numbers")
-    R = rot_from_angles_deg(_convention(from_convention, "input"), a[..., 0], a[..., 1], a[..., 2])
+    R = rot_from_angles_deg(convention_name(from_convention, "input"), a[..., 0], a[..., 1], a[..., 2])
     B = None if boresight_deg is None else boresight_from_paper_deg(*_triple(boresight_deg, "boresight_deg"))
     R_out = convert_rotations(R, from_convention, to_convention, lat_deg=lat_deg, lon_deg=lon_deg,
                               from_crs=from_crs, to_crs=to_crs, R_c2b=R_c2b, B=B)
@@ -133,86 +130,3 @@ def _triple(values, name: str) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise InputError(f"{name} must be three finite numbers, got {values!r}")
     return v
-
-
-# ------------------------------------------------------------------------------------------ attitude tables
-@dataclass(frozen=True)
-class AttitudeTable:
-    """An attitude table: per image a position in ``crs`` (east/lon, north/lat, up) and three angles.
-
-    ``angles_deg`` (N, 3) are in the file order of ``convention``; camera angles refer to ``crs``'s own local axes
-    at the point. ``extra`` holds the pass-through columns (text, as read) by name, in file order.
-    """
-
-    image: np.ndarray
-    xyz: np.ndarray
-    angles_deg: np.ndarray
-    convention: str
-    crs: str
-    extra: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        _convention(self.convention, "table")
-        frames.parse_crs(self.crs)
-        image = np.asarray(self.image, dtype=object)
-        xyz = np.asarray(self.xyz, dtype=float)
-        angles = np.asarray(self.angles_deg, dtype=float)
-        n = len(image)
-        if xyz.shape != (n, 3) or angles.shape != (n, 3):
-            raise InputError(f"AttitudeTable: xyz {xyz.shape} and angles_deg {angles.shape} must be ({n}, 3)")
-        for name, col in self.extra.items():
-            if len(col) != n:
-                raise InputError(f"AttitudeTable: column {name!r} has {len(col)} values, expected {n}")
-        object.__setattr__(self, "image", image)
-        object.__setattr__(self, "xyz", xyz)
-        object.__setattr__(self, "angles_deg", angles)
-
-    def __len__(self) -> int:
-        return len(self.image)
-
-
-def read_attitude_table(path, convention: str, crs: str) -> AttitudeTable:
-    """Read ``image,x,y,z`` and the angle columns of ``convention`` (FORMAT.md names) from a CSV; optional
-    :data:`PASSTHROUGH_COLUMNS` are kept. Any other column, a bad number, an empty or repeated image id is an
-    :class:`InputError` naming the file, the line and the column."""
-    from iso.project.csvtable import read_csv_table
-
-    angle_names = CONVENTION_COLUMNS[_convention(convention, "input")]
-    table = read_csv_table(path, required=("image", "x", "y", "z") + angle_names, optional=PASSTHROUGH_COLUMNS)
-    image = table.text("image")
-    table.check_unique("image", image, "image")
-    xyz = np.column_stack([table.floats(c) for c in ("x", "y", "z")])
-    angles = np.column_stack([table.floats(c) for c in angle_names])
-    middle = angle_names[1]
-    table.check_range(middle, angles[:, 1], -90.0, 90.0, what="angle")
-    extra = {c: np.array([s.strip() for s in table.raw(c)], dtype=object)
-             for c in table.header if c in PASSTHROUGH_COLUMNS}
-    if len(table) and frames.parse_crs(crs).is_geographic:
-        table.check_range("y", xyz[:, 1], -90.0, 90.0, what="latitude")
-    return AttitudeTable(image, xyz, angles, convention, crs, extra)
-
-
-def convert_table(table: AttitudeTable, to_convention: str, out_crs: str | None = None, *, R_c2b=R_C2B_NADIR,
-                  boresight_deg=None) -> AttitudeTable:
-    """Convert every row of ``table``: positions to ``out_crs`` (default: the table's CRS) and attitudes to
-    ``to_convention`` in ``out_crs``'s local axes at each point, with the boresight as in the module docstring."""
-    out_crs = table.crs if out_crs is None else out_crs
-    _convention(to_convention, "output")
-    if len(table) == 0:
-        return AttitudeTable(table.image, table.xyz, table.angles_deg, to_convention, out_crs, dict(table.extra))
-    lat, lon, h = frames.geodetic_from_crs(table.crs, table.xyz)
-    xyz_out = table.xyz.copy() if _same_crs(table.crs, out_crs) else frames.crs_from_geodetic(out_crs, lat, lon, h)
-    angles = convert_angles_deg(table.angles_deg, table.convention, to_convention, lat_deg=lat, lon_deg=lon,
-                                from_crs=table.crs, to_crs=out_crs, R_c2b=R_c2b, boresight_deg=boresight_deg)
-    return AttitudeTable(table.image, xyz_out, angles.reshape(-1, 3), to_convention, out_crs, dict(table.extra))
-
-
-def write_attitude_table(path, table: AttitudeTable, comments=()) -> None:
-    """Write ``image,x,y,z``, the angle columns and the pass-through columns; numbers in shortest round-trip form."""
-    from iso.project.csvtable import write_csv
-
-    header = ("image", "x", "y", "z") + CONVENTION_COLUMNS[table.convention] + tuple(table.extra)
-    numbers = [table.xyz[:, j] for j in range(3)] + [table.angles_deg[:, j] for j in range(3)]
-    columns = [[str(s) for s in table.image]] + [[repr(float(v)) for v in col] for col in numbers]
-    columns += [[str(s) for s in col] for col in table.extra.values()]
-    write_csv(Path(path), header, columns, comments=comments)

@@ -26,7 +26,8 @@ from iso.geometry.geodesy import (  # noqa: F401  (re-exported: part of the fram
     geodetic_from_crs, geodetic_from_ecef, meridian_convergence_deg, parse_crs, scale_factor,
 )
 from iso.geometry.geodesy import _finite, _points, _rz_deg
-from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, check_rotation, rot_from_rph_deg, wrap_deg
+from iso.geometry.rotations import (R_C2B_NADIR, T_NED_ENU, angle_jacobian_deg, angles_deg_from_rot, check_rotation,
+                                    rot_from_rph_deg, wrap_deg)
 
 
 @dataclass(frozen=True)
@@ -187,3 +188,32 @@ def reference_point_local(C_l, R_b2l, lever_arm_body) -> np.ndarray:
     """Inverse of :func:`camera_centre_local`: ``X_A = C - R_b^l l^b``, shape (..., 3)."""
     R = check_rotation(R_b2l, "R_b2l")
     return _points("camera centre", C_l) - np.einsum("...ij,...j->...i", R, _lever(lever_arm_body))
+
+
+# ----------------------------------------------------------------------------------------- EO in a CRS
+def eo_in_crs(frame: LocalFrame, crs, R_c2l, C_l, cov_pose=None, *, convention: str = "opk") -> dict:
+    """Camera poses in the local frame ``l`` -> the exterior orientation in ``crs``: the one place where iso turns
+    an orientation (with its covariance) into what eo.csv and the reports show.
+
+    ``R_c2l`` (N, 3, 3) photogrammetric camera to ``l``, ``C_l`` (N, 3) centres; ``cov_pose`` None or (N, 6, 6)
+    [right rotation perturbation in camera axes, rad; centre in ``l``, m]. Angles in ``convention`` ('opk' Western,
+    'pok' paper) to the CRS's own local axes at each centre (the grid for a projected CRS, meridian convergence
+    included). Returns ``{'xyz' (N, 3), 'angles_deg' (N, 3), 'R_g2l' (N, 3, 3), 'sigma_xyz_m', 'sigma_angles_deg'}``
+    with the sigmas (N, 3) along the CRS axes and of the angles (first order), or None without ``cov_pose``.
+    """
+    C = np.atleast_2d(np.asarray(C_l, dtype=float))
+    n = len(C)
+    xyz = np.reshape(frame.crs_from_local(crs, C), (n, 3))
+    R_g2l = np.reshape(frame.R_crs2l(crs, xyz), (n, 3, 3))
+    R_l2g = np.swapaxes(R_g2l, -1, -2)
+    R_c2g = R_l2g @ np.reshape(np.asarray(R_c2l, dtype=float), (n, 3, 3))
+    out = {"xyz": xyz, "angles_deg": np.column_stack(angles_deg_from_rot(convention, R_c2g)), "R_g2l": R_g2l,
+           "sigma_xyz_m": None, "sigma_angles_deg": None}
+    if cov_pose is not None:
+        cov = np.reshape(np.asarray(cov_pose, dtype=float), (n, 6, 6))
+        J = angle_jacobian_deg(convention, R_c2g)
+        cov_angles = J @ cov[:, :3, :3] @ np.swapaxes(J, -1, -2)
+        cov_xyz = R_l2g @ cov[:, 3:, 3:] @ R_g2l
+        out["sigma_xyz_m"] = np.sqrt(np.clip(np.diagonal(cov_xyz, axis1=1, axis2=2), 0.0, None))
+        out["sigma_angles_deg"] = np.sqrt(np.clip(np.diagonal(cov_angles, axis1=1, axis2=2), 0.0, None))
+    return out

@@ -297,6 +297,95 @@ def log_so3(R):
     return theta * axis
 
 
+# ------------------------------------------------------------------------------ Jacobians and covariances
+#: Central-difference steps of the angle Jacobians: a rotation perturbation (rad) and an angle (deg). Both lie far
+#: above rounding (the error ~1e-16 / step) and far below the curvature of the angle functions (~step^2).
+JAC_STEP_RAD = 1e-6
+JAC_STEP_DEG = 1e-4
+
+#: Angle sets the Jacobians know: the attitude conventions (:data:`CONVENTION_COLUMNS`) and ``'boresight'``, the
+#: paper's boresight angles (ax, ay, az) of :func:`boresight_from_paper_deg`.
+ANGLE_SETS = tuple(CONVENTION_COLUMNS) + ("boresight",)
+
+#: Camera axis (x, y, z) about which each angle column of a camera convention turns (first order, near nadir).
+CAMERA_AXIS_OF_COLUMN = {"opk": (0, 1, 2), "pok": (1, 0, 2)}
+
+
+def _angle_set(name: str) -> str:
+    if name not in ANGLE_SETS:
+        raise InputError(f"unknown attitude convention {name!r}; expected one of {sorted(ANGLE_SETS)}")
+    return name
+
+
+def _angles_of(name: str, R) -> np.ndarray:
+    a = paper_deg_from_boresight(R) if name == "boresight" else angles_deg_from_rot(name, R)
+    return np.stack([np.asarray(x, dtype=float) for x in a], axis=-1)
+
+
+def _rotation_of(name: str, a) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    return boresight_from_paper_deg(*np.moveaxis(a, -1, 0)) if name == "boresight" else \
+        rot_from_angles_deg(name, *np.moveaxis(a, -1, 0))
+
+
+def angle_jacobian_deg(convention: str, R) -> np.ndarray:
+    """d(angles of ``convention``, deg, file order) / d(right perturbation of R, rad): ``R Exp(d)``.
+
+    ``R`` (3, 3) or (N, 3, 3) -> (3, 3) or (N, 3, 3); central differences with angle differences wrapped, so a
+    kappa or heading near +/-180 deg is handled. ``convention``: one of :data:`ANGLE_SETS`."""
+    name = _angle_set(convention)
+    R = np.asarray(R, dtype=float)
+    J = np.empty(R.shape[:-2] + (3, 3))
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = JAC_STEP_RAD
+        diff = _angles_of(name, R @ exp_so3(d)) - _angles_of(name, R @ exp_so3(-d))
+        J[..., :, j] = (np.remainder(diff + 180.0, 360.0) - 180.0) / (2.0 * JAC_STEP_RAD)
+    return J
+
+
+def rotvec_jacobian_deg(convention: str, angles_deg) -> np.ndarray:
+    """d(right perturbation, rad) / d(angles of ``convention``, deg): ``R(a + da) = R(a) Exp(J da)``.
+
+    ``angles_deg`` (3,) or (N, 3) in file order -> (3, 3) or (N, 3, 3); central differences. The inverse of
+    :func:`angle_jacobian_deg` at the same rotation."""
+    name = _angle_set(convention)
+    a = np.asarray(angles_deg, dtype=float)
+    R0T = np.swapaxes(_rotation_of(name, a), -1, -2)
+    J = np.empty(a.shape[:-1] + (3, 3))
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = JAC_STEP_DEG
+        J[..., :, j] = (log_so3(R0T @ _rotation_of(name, a + d)) - log_so3(R0T @ _rotation_of(name, a - d))) \
+            / (2.0 * JAC_STEP_DEG)
+    return J
+
+
+def attitude_cov_body(convention: str, sigma_deg, R_c2b, angles_deg=None) -> np.ndarray:
+    """Covariance (N, 3, 3) rad^2 of a white INS attitude error, as a right perturbation in body axes.
+
+    ``sigma_deg`` (N, 3) or (3,): the record's angle sigmas in file order of ``convention``; ``R_c2b`` the nominal
+    mount M, (3, 3) or (N, 3, 3). Two readings of the sigmas (docs/DESIGN.md "The two GNSS/INS factors"):
+
+    * ``angles_deg`` None ("axes"): for 'rph-ned' the roll, pitch, heading sigmas are those of body x, y, z; for
+      'opk'/'pok' those of the camera axes each angle turns about (omega x, phi y, kappa z), mapped to body axes by
+      the mount, ``M diag M^T``;
+    * ``angles_deg`` (N, 3) ("euler"): sigmas of the Euler angles themselves, ``J diag J^T`` with J
+      (:func:`rotvec_jacobian_deg`) at the record's angles, mapped by M for the camera conventions.
+    """
+    if convention not in CONVENTION_COLUMNS:
+        raise InputError(f"unknown attitude convention {convention!r}; expected one of {sorted(CONVENTION_COLUMNS)}")
+    s = np.atleast_2d(np.asarray(sigma_deg, dtype=float))
+    if angles_deg is None:
+        axis = (0, 1, 2) if convention == "rph-ned" else CAMERA_AXIS_OF_COLUMN[convention]
+        J = np.broadcast_to(np.radians(np.eye(3)[:, list(axis)]), (len(s), 3, 3))
+    else:
+        J = rotvec_jacobian_deg(convention, np.atleast_2d(angles_deg))
+    if convention != "rph-ned":
+        J = np.asarray(R_c2b, dtype=float) @ J
+    return J @ (s[:, :, None] ** 2 * np.swapaxes(J, -1, -2))
+
+
 # ----------------------------------------------------------------------------------------------- comparisons
 def geodesic_angle_deg(R1, R2):
     """Geodesic angle between two rotations, in degrees: ``atan2(|vee(M - M^T)|/2, (tr M - 1)/2)``, ``M = R1^T R2``.

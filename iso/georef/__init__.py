@@ -6,11 +6,10 @@
 * :mod:`~iso.georef.dem` -- a DEM and monoplotting on it;
 * :mod:`~iso.georef.checkpoints` -- check points measured against their surveyed coordinates.
 
-May import: :mod:`iso.geometry`, :mod:`iso.project`, :mod:`iso.direct` (the INS model), :mod:`iso.errors`.
+May import: :mod:`iso.direct`, :mod:`iso.adjust` (the calibrations they make), :mod:`iso.project`,
+:mod:`iso.geometry` and the root modules (docs/DESIGN.md "The stage map").
 """
 
-from iso.georef.georef import (EO, AttitudeBias, angle_jacobian_deg, angles_in_crs, boresight_rotvec_jacobian,
-                               calibration_from_mount, eo_table, georeference, write_eo)
+from iso.georef.georef import EO, AttitudeBias, angles_in_crs, calibration_from_mount, eo_table, georeference, write_eo
 
-__all__ = ["EO", "AttitudeBias", "angle_jacobian_deg", "angles_in_crs", "boresight_rotvec_jacobian",
-           "calibration_from_mount", "eo_table", "georeference", "write_eo"]
+__all__ = ["EO", "AttitudeBias", "angles_in_crs", "calibration_from_mount", "eo_table", "georeference", "write_eo"]

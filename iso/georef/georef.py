@@ -9,8 +9,8 @@ Per image i (CONVENTIONS.md §2f, frames of :mod:`iso.geometry.frames`):
 photogrammetric camera axes, ``R_c^l = R^_c^l Exp(e)`` (rad), the centre in local axes (m). Sources:
 
 * INS attitude error n (body axes, ``R~_b^l = R_b^l Exp(n)``, the roll/pitch/heading sigmas per body axis as the
-  ISO factors take them, :func:`iso.direct.ins_cov_body`): ``e = (M B)^T n``, ``dC = -R_b^l [l]x n``; the same
-  for the declared attitude bias (strip offsets or a random walk), which is correlated between images.
+  ISO factors take them, :func:`iso.geometry.rotations.attitude_cov_body`): ``e = (M B)^T n``,
+  ``dC = -R_b^l [l]x n``; the same for the declared attitude bias (strip offsets or a random walk), which is correlated between images.
 * GNSS position error (east, north, up of ``position_crs`` at the image, rotated to l): ``dC = dX_A``.
 * Boresight error db (right perturbation of B, photo axes; from the calibration's covariance of the paper angles
   through the Jacobian of ``Ry_cn(ay) Rx(ax) Rz(az)``): ``e = db``.
@@ -23,8 +23,8 @@ the check-point intersection carries the correlation; :attr:`EO.cov_marginal`, w
 
 eo.csv is written in the project's output CRS: x, y, z of the perspective centre and the Western omega-phi-kappa of
 the camera in the CRS's own local axes at the centre (grid E, N, Up for a projected CRS; ``R_c^g = R_l^g R_c^l``
-with ``R_l^g`` the inverse of :meth:`iso.geometry.frames.LocalFrame.R_crs2l`), with sigmas (m along those axes; degrees,
-from the numerical Jacobian of the angles).
+with ``R_l^g`` the inverse of :meth:`iso.geometry.frames.LocalFrame.R_crs2l`), with sigmas (m along those axes;
+degrees, from the numerical Jacobian of the angles): :func:`iso.geometry.frames.eo_in_crs`.
 """
 
 from __future__ import annotations
@@ -35,12 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from iso.errors import InputError
-from iso.geometry.rotations import angles_deg_from_rot, boresight_from_paper_deg, exp_so3, log_so3, skew
-
-#: Step of the numerical Jacobians of Euler angles w.r.t. a rotation perturbation, radians.
-_JAC_STEP_RAD = 1e-7
-#: Step of the numerical Jacobian of the paper boresight angles, degrees.
-_JAC_STEP_DEG = 1e-4
+from iso.geometry.frames import eo_in_crs
+from iso.geometry.rotations import attitude_cov_body, rotvec_jacobian_deg, skew
 
 
 @dataclass(frozen=True)
@@ -172,19 +168,6 @@ def calibration_from_mount(block, method: str = "a-priori"):
                        sigma0=1.0, n_images=0, converged=True, extra={"source": "project mount (a priori)"})
 
 
-def boresight_rotvec_jacobian(boresight_deg) -> np.ndarray:
-    """d(right perturbation of B, photo axes, rad) / d(paper angles ax, ay, az in degrees), (3, 3), numerically."""
-    a = np.asarray(boresight_deg, dtype=float)
-    B0 = boresight_from_paper_deg(*a)
-    J = np.empty((3, 3))
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = _JAC_STEP_DEG
-        Bp, Bm = boresight_from_paper_deg(*(a + d)), boresight_from_paper_deg(*(a - d))
-        J[:, j] = (log_so3(B0.T @ Bp) - log_so3(B0.T @ Bm)) / (2.0 * _JAC_STEP_DEG)
-    return J
-
-
 def _gnss_cov_local(block) -> np.ndarray:
     """(N, 3, 3) m^2: the GNSS sigma (east, north, up in position_crs axes at the image) rotated to l."""
     from iso.geometry.geodesy import R_crs2enu
@@ -203,8 +186,6 @@ def georeference(block, calibration, *, method: str | None = None) -> EO:
     to every image (one camera mount). The EO carries the independent GNSS/INS part and the shared calibration part
     of the covariance (labels: boresight rotation e_x, e_y, e_z in photo axes; lever arm forward, right, down).
     """
-    from iso.direct import ins_cov_body
-
     cfg, imgs = block.config, block.images
     n = len(imgs)
     if n == 0:
@@ -217,7 +198,7 @@ def georeference(block, calibration, *, method: str | None = None) -> EO:
     R_c2l = R_b2l @ MB
     C_l = imgs.position_l + R_b2l @ lever
 
-    cov_n = ins_cov_body(cfg.gnss_ins.attitude, imgs.sigma_attitude_deg, M)  # (N, 3, 3) rad^2, body axes
+    cov_n = attitude_cov_body(cfg.gnss_ins.attitude, imgs.sigma_attitude_deg, M)  # (N, 3, 3) rad^2, body axes
     cov_x = _gnss_cov_local(block)
     J_rot = np.broadcast_to(MB.T, (n, 3, 3))
     J_centre = -R_b2l @ skew(lever)
@@ -227,7 +208,7 @@ def georeference(block, calibration, *, method: str | None = None) -> EO:
     cov[:, 3:, :3] = np.swapaxes(cov[:, :3, 3:], -1, -2)
     cov[:, 3:, 3:] = J_centre @ cov_n @ np.swapaxes(J_centre, -1, -2) + cov_x
 
-    Jb = boresight_rotvec_jacobian(calibration.boresight_deg)
+    Jb = rotvec_jacobian_deg("boresight", calibration.boresight_deg)
     cov_shared = np.zeros((6, 6))
     cov_shared[:3, :3] = Jb @ calibration.boresight_cov_deg2 @ Jb.T
     cov_shared[3:, 3:] = calibration.lever_arm_cov_m2
@@ -246,28 +227,10 @@ def georeference(block, calibration, *, method: str | None = None) -> EO:
 # ------------------------------------------------------------------------------------------- output CRS
 def angles_in_crs(block, R_c2l, C_l, *, convention: str = "opk", crs: str | None = None):
     """Camera angles (N, 3) deg in ``convention`` ('opk' Western or 'pok' paper) in the local axes of ``crs`` (the
-    output CRS by default) at each centre, and the centres in that CRS (N, 3). Returns ``(angles, xyz_crs, R_g2l)``."""
-    crs = crs or block.config.report_crs
-    C = np.atleast_2d(np.asarray(C_l, dtype=float))
-    xyz = np.atleast_2d(block.frame.crs_from_local(crs, C))
-    R_g2l = np.reshape(block.frame.R_crs2l(crs, xyz), (len(C), 3, 3))
-    R_c2g = np.swapaxes(R_g2l, -1, -2) @ np.reshape(R_c2l, (len(C), 3, 3))
-    return np.column_stack(angles_deg_from_rot(convention, R_c2g)), xyz, R_g2l
-
-
-def angle_jacobian_deg(R_c2g: np.ndarray, convention: str = "opk") -> np.ndarray:
-    """d(angles, deg) / d(right perturbation, rad) of rotations (N, 3, 3), (N, 3, 3), by central differences.
-
-    Angle differences are wrapped, so kappa near +/-180 deg is handled."""
-    R = np.reshape(R_c2g, (-1, 3, 3))
-    J = np.empty((len(R), 3, 3))
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = _JAC_STEP_RAD
-        ap = np.column_stack(angles_deg_from_rot(convention, R @ exp_so3(d)))
-        am = np.column_stack(angles_deg_from_rot(convention, R @ exp_so3(-d)))
-        J[:, :, j] = (np.remainder(ap - am + 180.0, 360.0) - 180.0) / (2.0 * _JAC_STEP_RAD)
-    return J
+    output CRS by default) at each centre, and the centres in that CRS (N, 3). Returns ``(angles, xyz_crs, R_g2l)``;
+    :func:`iso.geometry.frames.eo_in_crs`."""
+    eo = eo_in_crs(block.frame, crs or block.config.report_crs, R_c2l, C_l, convention=convention)
+    return eo["angles_deg"], eo["xyz"], eo["R_g2l"]
 
 
 def eo_table(block, eo: EO, *, crs: str | None = None) -> dict:
@@ -275,16 +238,9 @@ def eo_table(block, eo: EO, *, crs: str | None = None) -> dict:
     ``sigma_xyz_m`` (N, 3) along those axes, ``sigma_opk_deg`` (N, 3), from the marginal covariance; only the
     images with a valid EO."""
     sel = np.flatnonzero(eo.valid)
-    opk, xyz, R_g2l = angles_in_crs(block, eo.R_c2l[sel], eo.C_l[sel], convention="opk", crs=crs)
-    cov = eo.cov_marginal[sel]
-    R_c2g = np.swapaxes(R_g2l, -1, -2) @ eo.R_c2l[sel]
-    J = angle_jacobian_deg(R_c2g, "opk")
-    cov_opk = J @ cov[:, :3, :3] @ np.swapaxes(J, -1, -2)
-    R_l2g = np.swapaxes(R_g2l, -1, -2)
-    cov_xyz = R_l2g @ cov[:, 3:, 3:] @ R_g2l
-    return {"image": eo.image_ids[sel], "xyz": xyz, "opk_deg": opk,
-            "sigma_xyz_m": np.sqrt(np.clip(np.diagonal(cov_xyz, axis1=1, axis2=2), 0.0, None)),
-            "sigma_opk_deg": np.sqrt(np.clip(np.diagonal(cov_opk, axis1=1, axis2=2), 0.0, None))}
+    t = eo_in_crs(block.frame, crs or block.config.report_crs, eo.R_c2l[sel], eo.C_l[sel], eo.cov_marginal[sel])
+    return {"image": eo.image_ids[sel], "xyz": t["xyz"], "opk_deg": t["angles_deg"], "sigma_xyz_m": t["sigma_xyz_m"],
+            "sigma_opk_deg": t["sigma_angles_deg"]}
 
 
 def write_eo(path: str | Path, block, eo: EO, *, crs: str | None = None) -> Path:

@@ -213,7 +213,7 @@ def _toward_point_enu(block, R_c2l, C_l, m: _Measured, xyz_l: np.ndarray, h_poin
 def _flying_height_m(block, R_c2l, C_l, m: _Measured) -> float | None:
     """The median height (m) of the cameras above the surveyed points their rays intersect at, or None when no
     point is seen twice. From the rays alone: a GNSS height offset moves the cameras and the intersections alike."""
-    from iso.adjust.init import triangulate_rays
+    from iso.geometry.rays import triangulate_rays
 
     points, inv = np.unique(m.point, return_inverse=True)
     d = np.einsum("nij,nj->ni", R_c2l[m.image], m.ray_c)
@@ -302,7 +302,7 @@ def _tie_sample(block, surveyed_mask: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def _tie_misfits(block, R_c2l, C_l, rows, point, ray_c) -> np.ndarray:
     """Per sampled tie point: misfit (True) when its rays do not intersect in front of every camera, or when a
     ray is more than :data:`TIE_MISFIT_DEG` off the least-squares intersection."""
-    from iso.adjust.init import triangulate_rays
+    from iso.geometry.rays import triangulate_rays
 
     n = int(point.max()) + 1 if len(point) else 0
     img = block.observations.image_index[rows]
@@ -530,7 +530,7 @@ def _fit_offset(e, r, R_g, cam, n_cam: int, sigma_w: float, w_prior: np.ndarray)
 
 def check_gnss_offset(block, measured: _Measured, far_rows: np.ndarray) -> list[str]:
     """Step 3 of the module docstring: warnings when the GNSS positions are offset from the surveyed points."""
-    from iso.adjust.init import triangulate_rays
+    from iso.geometry.rays import triangulate_rays
     from iso.geometry.rotations import exp_so3
 
     keep = ~np.isin(measured.point, far_rows)

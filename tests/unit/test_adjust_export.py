@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from iso.adjust import AdjustOptions, calibrate_iso
-from iso.adjust.export import eo_in_crs, opk_jacobian_deg, summary_text, write_results
+from iso.adjust.export import eo_in_crs, summary_text, write_results
+from iso.geometry.rotations import angle_jacobian_deg
 from iso.project.results import read_calibration
 from iso.geometry.rotations import exp_so3, geodesic_angle_deg, opk_deg_from_rot, rot_from_opk_deg, wrap_deg
 
@@ -60,7 +61,7 @@ def test_sigmas_of_the_angles_match_sampling(adjusted):
     opk = np.column_stack(opk_deg_from_rot(R_c2g @ exp_so3(d)))
     spread = np.std(wrap_deg(opk - np.array(opk_deg_from_rot(R_c2g))), axis=0)
     np.testing.assert_allclose(eo["sigma_opk_deg"][i], spread, rtol=0.05)
-    J = opk_jacobian_deg(R_c2g[None])[0]  # Euler-angle rates: |det| = (180 / pi)^3 / cos(phi)
+    J = angle_jacobian_deg("opk", R_c2g[None])[0]  # Euler-angle rates: |det| = (180 / pi)^3 / cos(phi)
     phi = np.radians(opk_deg_from_rot(R_c2g)[1])
     assert abs(np.linalg.det(J)) == pytest.approx(np.degrees(1.0) ** 3 / np.cos(phi), rel=1e-5)
     # centre sigmas: the local covariance turned into the CRS axes keeps its trace

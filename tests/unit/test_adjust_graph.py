@@ -8,7 +8,7 @@ from iso.adjust.graph import FACTOR_KINDS, attitude_cov_body, build_graph
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
 from iso.adjust.values import values_from_state
-from iso.adjust.factors_ins import attitude_cov_body_rad2
+from tests.unit.factor_helpers import attitude_cov_body_rad2
 from iso.adjust.keys import bias_key, boresight_key, calibration_key, gnss_shift_key, lever_arm_key, pose_key
 from iso.geometry.rotations import R_C2B_NADIR
 

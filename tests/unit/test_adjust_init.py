@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from iso.adjust.init import MIN_RAY_ANGLE_DEG, initial_poses, initial_state, triangulate_rays
+from iso.adjust.init import initial_poses, initial_state
+from iso.geometry.rays import MIN_RAY_ANGLE_DEG, triangulate_rays
 from iso.adjust.layout import make_layout
 from iso.adjust.options import AdjustOptions
 from iso.project.results import Calibration

@@ -8,14 +8,14 @@ import pytest
 from iso.adjust.graph import build_graph
 from iso.adjust.init import initial_state
 from iso.adjust.layout import make_layout
-from iso.adjust.marginals import (correlation, joint_covariance, paper_jacobian_deg, pose_covariance_photo,
+from iso.adjust.marginals import (correlation, joint_covariance, pose_covariance_photo,
                                   recover_covariances, shared_keys)
 from iso.adjust.options import AdjustOptions
 from iso.adjust.solve import solve
 from iso.adjust.values import values_from_state
 from iso.errors import NumericalError
 from iso.adjust.keys import bias_key, point_key, pose_key
-from iso.geometry.rotations import F_CV_PHOTO, boresight_from_paper_deg, exp_so3, paper_deg_from_boresight
+from iso.geometry.rotations import F_CV_PHOTO
 
 from tests.unit.adjust_synthetic import make_iso_flight
 
@@ -87,17 +87,6 @@ def test_pose_covariance_in_photo_axes_and_local_frame():
         centre.append(p.translation() - pose.translation())
     sample = np.cov(np.column_stack([np.array(rot) / 2.0, centre]).T)
     np.testing.assert_allclose(np.sqrt(np.diag(cov)), np.sqrt(np.diag(sample)), rtol=0.08)
-
-
-def test_paper_jacobian_is_the_first_order_map_at_zero_and_exact_elsewhere():
-    J0 = paper_jacobian_deg(np.eye(3))
-    np.testing.assert_allclose(J0, np.degrees(np.diag([1.0, 1.0, -1.0])), atol=1e-6)
-    B = boresight_from_paper_deg(1.5, -2.5, 3.0)
-    J = paper_jacobian_deg(B)
-    d = np.array([1e-6, -2e-6, 3e-6])  # a small CV-axes perturbation, rad
-    moved = np.array(paper_deg_from_boresight(B @ exp_so3(F_CV_PHOTO @ d)))
-    np.testing.assert_allclose(moved - np.array(paper_deg_from_boresight(B)), J @ d, rtol=1e-4)
-    assert np.abs(J - J0).max() > 0.01 * np.degrees(1.0)  # at a few degrees the first-order map is off
 
 
 def test_correlation():

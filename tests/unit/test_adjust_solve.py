@@ -1,4 +1,4 @@
-"""The ISO solver: the same minimum as iso.adjust.optimize's LM, damping when a Gauss-Newton step fails, clear errors."""
+"""The ISO solver: the same minimum as the reference LM (tests/unit/lm_reference.py), damping when a Gauss-Newton step fails, clear errors."""
 
 import gtsam
 import numpy as np
@@ -13,7 +13,7 @@ from iso.adjust.solve import check_keys, solve
 from iso.adjust.values import values_from_state
 from iso.errors import InputError, NumericalError
 from iso.adjust.keys import bias_key, point_key, pose_key
-from iso.adjust.optimize import levenberg_marquardt
+from tests.unit.lm_reference import levenberg_marquardt
 
 from tests.unit.adjust_synthetic import make_iso_flight
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from iso.geometry import convert as cv
+from iso.project import attitudes
 from iso.geometry import frames
 from iso.geometry import rotations as rot
 from iso.errors import InputError
@@ -192,17 +193,17 @@ def test_table_round_trip_and_passthrough(tmp_path):
                  "0154,1002.5,105.9312,26.2547,2912.4,0.41,-1.20,91.8,3\n"
                  "0155,1007.5,105.9330,26.2547,2912.9,-0.3,1.5,-88.0,3\n")
     before = src.read_bytes()
-    table = cv.read_attitude_table(src, "rph-ned", "EPSG:4979")
+    table = attitudes.read_attitude_table(src, "rph-ned", "EPSG:4979")
     assert list(table.image) == ["0154", "0155"] and list(table.extra) == ["time_s", "strip"]
-    out = cv.convert_table(table, "opk", "EPSG:32648", boresight_deg=PAPER_BORESIGHT_DEG)
+    out = attitudes.convert_table(table, "opk", "EPSG:32648", boresight_deg=PAPER_BORESIGHT_DEG)
     assert out.xyz[0, 0] > 500000 and out.crs == "EPSG:32648"
     dst = tmp_path / "out.csv"
-    cv.write_attitude_table(dst, out, comments=["test"])
-    again = cv.read_attitude_table(dst, "opk", "EPSG:32648")
+    attitudes.write_attitude_table(dst, out, comments=["test"])
+    again = attitudes.read_attitude_table(dst, "opk", "EPSG:32648")
     np.testing.assert_array_equal(again.angles_deg, out.angles_deg)  # shortest round-trip text: exact
     np.testing.assert_array_equal(again.xyz, out.xyz)
     assert list(again.extra["time_s"]) == ["1002.5", "1007.5"]
-    back = cv.convert_table(again, "rph-ned", "EPSG:4979", boresight_deg=PAPER_BORESIGHT_DEG)
+    back = attitudes.convert_table(again, "rph-ned", "EPSG:4979", boresight_deg=PAPER_BORESIGHT_DEG)
     np.testing.assert_allclose(back.xyz, table.xyz, rtol=0, atol=1e-8)  # degrees and metres
     assert np.max(rot.geodesic_angle_deg(rot.rot_from_rph_deg(*back.angles_deg.T),
                                          rot.rot_from_rph_deg(*table.angles_deg.T))) < ROUND_TRIP_DEG
@@ -221,12 +222,12 @@ def test_table_round_trip_and_passthrough(tmp_path):
 def test_table_errors_name_file_line_column(tmp_path, text, line, column):
     path = _write(tmp_path, text)
     with pytest.raises(InputError) as err:
-        cv.read_attitude_table(path, "rph-ned", "EPSG:4979")
+        attitudes.read_attitude_table(path, "rph-ned", "EPSG:4979")
     assert err.value.file == str(path) and err.value.line == line and err.value.column == column
 
 
 def test_table_wrong_convention_columns(tmp_path):
     path = _write(tmp_path, HEADER + "\n1,105.9,26.2,100,0,0,0\n")
     with pytest.raises(InputError) as err:
-        cv.read_attitude_table(path, "opk", "EPSG:4979")
+        attitudes.read_attitude_table(path, "opk", "EPSG:4979")
     assert err.value.line == 1 and err.value.column in ("roll_deg", "omega_deg")

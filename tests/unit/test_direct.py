@@ -11,11 +11,12 @@ import pytest
 
 from iso.direct import (
     P_PAPER, RotationPairs, boresight_rigorous, boresight_small_angle, calibrate_direct, ins_bias_nuisance,
-    ins_cov_body, paper_equations,
+    paper_equations,
 )
 from iso.errors import InputError
 from iso.geometry.rotations import (
-    R_C2B_NADIR, T_NED_ENU, boresight_from_paper_deg, exp_so3, log_so3, rot_from_pok_deg, rot_from_rph_deg,
+    R_C2B_NADIR, T_NED_ENU, attitude_cov_body, boresight_from_paper_deg, exp_so3, log_so3, rot_from_pok_deg,
+    rot_from_rph_deg,
 )
 from tests.unit.direct_synthetic import make_flight
 
@@ -83,7 +84,7 @@ def simulate_pairs(rng, *, n=30, n_gcp=12, boresight_deg=(0.3, -0.3, 0.25), sigm
     bias_gain, cov_bias = ins_bias_nuisance(bias, BIAS_SIGMA_DEG, BIAS_WALK_DEG_PER_SQRT_S, time_s, strip, 0.0)
     pairs = RotationPairs(
         image_ids=np.arange(n), R_b2l=R_b2l_ins, R_c2l=R_c2l,
-        cov_ins_body=ins_cov_body("rph-ned", np.tile(SIGMA_INS_DEG, (n, 1)), M),
+        cov_ins_body=attitude_cov_body("rph-ned", np.tile(SIGMA_INS_DEG, (n, 1)), M),
         cov_res_photo=D + G @ cov_gcp @ np.swapaxes(G, -1, -2), gain_gcp=G, cov_gcp=cov_gcp,
         ins_bias_gain=bias_gain, cov_ins_bias=cov_bias)
     return pairs, np.asarray(boresight_deg, dtype=float), M
@@ -194,18 +195,6 @@ def test_rigorous_converges_in_a_few_iterations_and_weights_matter_little_here()
     assert not unit.weighted and unit.converged
     # both are estimates of the same truth: they differ by noise, a few sigma at most
     assert np.all(np.abs(unit.boresight_deg - rig.boresight_deg) < 4 * unit.sigma_deg)
-
-
-def test_ins_covariance_axes():
-    """rph-ned: roll, pitch, heading sigmas on body x, y, z; opk/pok: on the camera axes, mapped by the mount."""
-    sigma = np.array([0.01, 0.02, 0.03])
-    s2 = np.radians(sigma) ** 2
-    np.testing.assert_allclose(ins_cov_body("rph-ned", sigma, R_C2B_NADIR)[0], np.diag(s2), atol=1e-20)
-    M = R_C2B_NADIR  # camera x = body y, camera y = body x, camera z = -body z
-    np.testing.assert_allclose(ins_cov_body("opk", sigma, M)[0], np.diag(s2[[1, 0, 2]]), atol=1e-20)
-    np.testing.assert_allclose(ins_cov_body("pok", sigma, M)[0], np.diag(s2), atol=1e-20)  # phi is about camera y
-    with pytest.raises(InputError):
-        ins_cov_body("ypr", sigma, M)
 
 
 def test_rotation_pairs_are_validated():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from iso.errors import InputError
-from iso.adjust.factors import (add_all, bias_prior, bias_random_walk, boresight_cv_from_paper_deg, boresight_prior,
-                         gcp_prior, gnss_shift_prior, lever_arm_prior, projection_factors)
+from iso.adjust.factors import bias_prior, bias_random_walk, gcp_prior, gnss_shift_prior, projection_factors
+from tests.unit.factor_helpers import add_all, boresight_cv_from_paper_deg, boresight_prior, lever_arm_prior
 from iso.adjust.keys import (bias_key, boresight_key, calibration_key, gnss_shift_key, insert_value, lever_arm_key,
                       point_key, pose_key)
 from iso.geometry.rotations import (F_CV_PHOTO, R_K2B_NADIR, T_NED_ENU, boresight_from_paper_deg, boresight_rotvec_cv, exp_so3,

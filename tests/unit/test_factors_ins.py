@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from iso.errors import InputError
-from iso.adjust.factors import boresight_cv_from_paper_deg
-from iso.adjust.factors_ins import (attitude_cov_body_rad2, gnss_position_factor, imu_attitude_factor, mount_cv,
-                             reference_point, rig_factor)
+from iso.adjust.factors_ins import gnss_position_factor, imu_attitude_factor, mount_cv, reference_point, rig_factor
+from tests.unit.factor_helpers import attitude_cov_body_rad2, boresight_cv_from_paper_deg
 from iso.adjust.keys import bias_key, boresight_key, gnss_shift_key, insert_value, lever_arm_key, pose_key
 from iso.geometry.rotations import (F_CV_PHOTO, R_C2B_NADIR, T_NED_ENU, exp_so3, geodesic_angle_deg, log_so3,
                            rot_from_rph_deg)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from iso.geometry.frames import camera_rotation_grid
-from iso.georef import (EO, angle_jacobian_deg, boresight_rotvec_jacobian, calibration_from_mount, eo_table,
-                        georeference, write_eo)
+from iso.georef import EO, calibration_from_mount, eo_table, georeference, write_eo
 from iso.project.results import Calibration
-from iso.geometry.rotations import boresight_from_paper_deg, exp_so3, log_so3, opk_deg_from_rot
+from iso.geometry.rotations import (angle_jacobian_deg, boresight_from_paper_deg, exp_so3, log_so3, opk_deg_from_rot,
+                                    rotvec_jacobian_deg)
 from tests.tolerances import ANGLE_ATOL_DEG, COORD_ATOL_M, MATRIX_ATOL
 from tests.unit.dg_synthetic import POINTS_CRS, make_dg_flight
 
@@ -107,7 +107,7 @@ def test_shared_part_is_the_calibration():
     flight = make_dg_flight(np.random.default_rng(5), noise=False)
     cal = _calibration(flight.boresight_deg, flight.lever_arm_m, sigma_b_deg=0.05, sigma_l_m=0.0)
     eo = georeference(flight.block, cal)
-    Jb = boresight_rotvec_jacobian(cal.boresight_deg)
+    Jb = rotvec_jacobian_deg("boresight", cal.boresight_deg)
     np.testing.assert_allclose(eo.cov_shared[:3, :3], Jb @ cal.boresight_cov_deg2 @ Jb.T)
     # Zero GNSS/INS sigma would leave only the shared part; here the independent part is the INS and GNSS.
     np.testing.assert_allclose(eo.cov_marginal[:, :3, :3] - eo.cov_pose[:, :3, :3],
@@ -130,7 +130,7 @@ def test_angle_sigmas_match_sampling():
     samples = np.column_stack(opk_deg_from_rot(R_c2g @ exp_so3(e)))
     dev = (samples - opk0 + 180.0) % 360.0 - 180.0
     np.testing.assert_allclose(dev.std(axis=0), table["sigma_opk_deg"][i], rtol=SIGMA_RTOL)
-    J = angle_jacobian_deg(R_c2g[None])[0]
+    J = angle_jacobian_deg("opk", R_c2g[None])[0]
     assert np.all(np.isfinite(J))
 
 

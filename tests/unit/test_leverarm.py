@@ -3,7 +3,7 @@ against Monte Carlo draws of the error model they assume."""
 
 import numpy as np
 
-from iso.direct import ins_cov_body
+from iso.geometry.rotations import attitude_cov_body
 from iso.direct.leverarm import combine_with_prior, lever_arm_two_step
 from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, exp_so3, rot_from_rph_deg
 from tests.unit.test_direct import N_PAIR_SEEDS, SIGMA_GCP_M, SIGMA_INS_DEG, chi2_mean_band
@@ -31,7 +31,7 @@ def test_lever_arm_covariance_is_honest():
         sig_gnss = np.array([0.03, 0.03, 0.05])
         X_meas = X_A + rng.normal(size=(n, 3)) * sig_gnss
         R_b2l_ins = R_b2l @ exp_so3(np.radians(rng.normal(size=(n, 3)) * SIGMA_INS_DEG))
-        cov_ins = ins_cov_body("rph-ned", np.tile(SIGMA_INS_DEG, (n, 1)), R_C2B_NADIR)
+        cov_ins = attitude_cov_body("rph-ned", np.tile(SIGMA_INS_DEG, (n, 1)), R_C2B_NADIR)
         est = lever_arm_two_step(R_b2l_ins, C_hat, X_meas,
                                  D + G @ cov_gcp @ np.swapaxes(G, -1, -2), np.tile(np.diag(sig_gnss**2), (n, 1, 1)),
                                  cov_ins, gain_gcp=G, cov_gcp=cov_gcp)

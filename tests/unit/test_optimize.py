@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from iso.errors import InputError, NumericalError
-from iso.adjust.factors import boresight_cv_from_paper_deg, boresight_prior, gcp_prior, projection_factors
+from iso.adjust.factors import gcp_prior, projection_factors
+from tests.unit.factor_helpers import boresight_cv_from_paper_deg, boresight_prior
 from iso.adjust.factors_ins import gnss_position_factor, imu_attitude_factor, mount_cv
 from iso.adjust.keys import boresight_key, insert_value, point_key, pose_key
-from iso.adjust.optimize import levenberg_marquardt
+from tests.unit.lm_reference import levenberg_marquardt
 from iso.geometry.rotations import R_C2B_NADIR, T_NED_ENU, exp_so3, log_so3, rot_from_rph_deg
 
 #: Two optimisers at the same minimum: relative agreement of the final error, and of the boresight (rad).

@@ -356,3 +356,61 @@ def test_mutation_transpose_fails(short):
 
 def test_mutation_western_for_paper_fails():
     assert _max_miss_deg(_rows("pok"), lambda p, o, k: rot.rot_from_opk_deg(o, p, k)) > MUTATION_MIN_MISS_DEG
+
+
+def test_ins_covariance_axes():
+    """rph-ned: roll, pitch, heading sigmas on body x, y, z; opk/pok: on the camera axes, mapped by the mount."""
+    sigma = np.array([0.01, 0.02, 0.03])
+    s2 = np.radians(sigma) ** 2
+    np.testing.assert_allclose(rot.attitude_cov_body("rph-ned", sigma, rot.R_C2B_NADIR)[0], np.diag(s2), atol=1e-20)
+    M = rot.R_C2B_NADIR  # camera x = body y, camera y = body x, camera z = -body z
+    np.testing.assert_allclose(rot.attitude_cov_body("opk", sigma, M)[0], np.diag(s2[[1, 0, 2]]), atol=1e-20)
+    np.testing.assert_allclose(rot.attitude_cov_body("pok", sigma, M)[0], np.diag(s2), atol=1e-20)  # phi is about camera y
+    with pytest.raises(InputError):
+        rot.attitude_cov_body("ypr", sigma, M)
+
+
+def test_paper_jacobian_is_the_first_order_map_at_zero_and_exact_elsewhere():
+    J0 = rot.angle_jacobian_deg("boresight", np.eye(3)) @ rot.F_CV_PHOTO
+    np.testing.assert_allclose(J0, np.degrees(np.diag([1.0, 1.0, -1.0])), atol=1e-6)
+    B = rot.boresight_from_paper_deg(1.5, -2.5, 3.0)
+    J = rot.angle_jacobian_deg("boresight", B) @ rot.F_CV_PHOTO
+    d = np.array([1e-6, -2e-6, 3e-6])  # a small CV-axes perturbation, rad
+    moved = np.array(rot.paper_deg_from_boresight(B @ rot.exp_so3(rot.F_CV_PHOTO @ d)))
+    np.testing.assert_allclose(moved - np.array(rot.paper_deg_from_boresight(B)), J @ d, rtol=1e-4)
+    assert np.abs(J - J0).max() > 0.01 * np.degrees(1.0)  # at a few degrees the first-order map is off
+
+
+#: Jacobians by central differences: their relative error against a first-order finite move of 1e-6 rad.
+JACOBIAN_RTOL = 1e-4
+
+
+@pytest.mark.parametrize("convention", ["rph-ned", "opk", "pok", "boresight"])
+def test_angle_and_rotvec_jacobians_are_inverse_and_first_order(convention):
+    rng = np.random.default_rng(11)
+    a = np.array([[2.0, -3.0, 175.0], [-1.5, 4.0, -20.0], [0.3, 0.2, 179.9]])
+    R = rot._rotation_of(convention, a)
+    J = rot.angle_jacobian_deg(convention, R)
+    K = rot.rotvec_jacobian_deg(convention, a)
+    np.testing.assert_allclose(J @ K, np.broadcast_to(np.eye(3), (3, 3, 3)), atol=1e-6)
+    d = rng.normal(scale=1e-6, size=3)
+    moved = rot._angles_of(convention, R @ rot.exp_so3(d)) - rot._angles_of(convention, R)
+    moved = (moved + 180.0) % 360.0 - 180.0  # a heading at 179.9 deg crosses the wrap
+    np.testing.assert_allclose(moved, J @ d, rtol=JACOBIAN_RTOL, atol=1e-12)
+    assert rot.angle_jacobian_deg(convention, R[0]).shape == (3, 3)
+    with pytest.raises(InputError, match="unknown attitude convention"):
+        rot.angle_jacobian_deg("ypr", R)
+
+
+def test_euler_attitude_covariance_is_the_sampled_one():
+    """'euler': sigmas of the angles themselves; the body-axes covariance matches sampled angle noise."""
+    rng = np.random.default_rng(12)
+    a = np.array([[5.0, -8.0, 120.0]])
+    sigma = np.array([0.3, 0.5, 0.9])
+    cov = rot.attitude_cov_body("rph-ned", sigma, np.eye(3), angles_deg=a)[0]
+    R0 = rot.rot_from_rph_deg(*a[0])
+    draws = a + rng.normal(size=(20000, 3)) * sigma
+    e = rot.log_so3(R0.T @ rot.rot_from_rph_deg(*draws.T))
+    np.testing.assert_allclose(np.sqrt(np.diag(cov)), e.std(axis=0), rtol=0.03)
+    # heading noise leaks into body x, y by the pitch and roll (not so with the 'axes' reading)
+    assert abs(cov[0, 2]) > 1e-3 * cov[2, 2]

@@ -1,13 +1,14 @@
-"""A small Levenberg-Marquardt loop over ``graph.linearize(values)``: the *reference* optimiser, not the pipeline's.
+"""Test support (not in the package): a small Levenberg-Marquardt loop over ``graph.linearize(values)``, the
+*reference* optimiser, not the pipeline's.
 
 What it is for: the ISO adjustment does not use :func:`levenberg_marquardt`; :func:`iso.adjust.solve.solve` has
 its own loop, because it must order the shared keys last and keep its final factorisation (the boresight marginal
-is then free) and stops on an extrapolated decrease. This loop stays as an independent, textbook implementation
+is then free) and stops on an extrapolated decrease. It is an independent, textbook implementation
 (GTSAM's stopping rule, optional ``diag(J^T J)`` damping, a callback per step) against which the tests check that
 the ISO solver reaches the same minimum (tests/unit/test_adjust_solve.py), and that the custom factors give
-consistent estimates and marginals on small graphs (tests/unit/test_optimize.py). Its records
-(:class:`LMIteration`, :class:`LMTrace`) are shared with the ISO solver. Do not grow a third loop: new solver
-features belong in :mod:`iso.adjust.solve`.
+consistent estimates and marginals on small graphs (tests/unit/test_optimize.py). It returns the ISO solver's records
+(:class:`iso.adjust.solve.LMIteration`, :class:`iso.adjust.solve.LMTrace`). Solver features belong in
+:mod:`iso.adjust.solve`; this loop stays textbook.
 
 Why not ``gtsam.LevenbergMarquardtOptimizer``: with Python ``CustomFactor``s in the graph its cost per iteration
 grows faster than the graph (the issue attributes it to the Values being copied for each Python callback; not
@@ -26,36 +27,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
-from iso.errors import InputError, NumericalError
 from iso.adjust.keys import check_graph_keys, describe_key
-
-
-@dataclass(frozen=True)
-class LMIteration:
-    """One accepted (or final rejected) step: error after it, damping used, step norm, rejected trials."""
-
-    iteration: int
-    error: float
-    damping: float
-    step_norm: float
-    rejected_trials: int
-    time_s: float
-
-
-@dataclass(frozen=True)
-class LMTrace:
-    """The history of one optimisation. ``reason`` says why it stopped."""
-
-    initial_error: float
-    final_error: float
-    iterations: tuple[LMIteration, ...]
-    converged: bool
-    reason: str
-    time_s: float
+from iso.adjust.solve import LMIteration, LMTrace
+from iso.errors import InputError, NumericalError
 
 
 def _non_finite_factor(graph, values) -> str:
