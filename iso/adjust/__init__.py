@@ -1,4 +1,4 @@
-"""Integrated sensor orientation (ISO): the one-step GTSAM factor-graph adjustment of a block (DESIGN.md).
+"""Integrated sensor orientation (ISO): the one-step GTSAM factor-graph adjustment of a block (docs/DESIGN.md).
 
 * :func:`adjust_block` -- adjust any flight, with or without GCPs, optionally with a known calibration as prior;
 * :func:`calibrate_iso` -- the one-step boresight (and lever-arm) calibration of a calibration flight;

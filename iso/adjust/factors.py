@@ -1,4 +1,4 @@
-"""Built-in GTSAM factors of the iso graph: priors, the bias random walk, projection factors (DESIGN.md).
+"""Built-in GTSAM factors of the iso graph: priors, the bias random walk, projection factors (docs/DESIGN.md).
 
 Each function builds one kind of factor and returns it (or a ``gtsam.NonlinearFactorGraph`` of many); keys come
 from :mod:`iso.adjust.keys`. The two GNSS/INS factors GTSAM lacks are in :mod:`iso.adjust.factors_ins`.

@@ -1,6 +1,6 @@
 """The two GNSS/INS factors of the iso graph, as GTSAM ``CustomFactor``s with analytic Jacobians.
 
-DESIGN.md "The two GNSS/INS factors, exactly". Notation (CONVENTIONS.md): ``R_i`` the rotation of camera pose i
+docs/DESIGN.md "The two GNSS/INS factors, exactly". Notation (CONVENTIONS.md): ``R_i`` the rotation of camera pose i
 (CV camera axes k -> local ENU l), ``C_i`` its centre; ``M = R_c2b`` the nominal mount (photogrammetric camera ->
 body FRD); ``F = diag(1, -1, -1)``; ``K = M F`` (CV camera -> body); ``B`` the boresight as a rotation in CV
 camera axes (``B = F B_paper F``); ``g`` the attitude-bias state in body axes (rad); ``l`` the lever arm (camera

@@ -1,4 +1,4 @@
-"""The ISO factor graph of a block (DESIGN.md "The factor graph"): one small function per kind of factor.
+"""The ISO factor graph of a block (docs/DESIGN.md "The factor graph"): one small function per kind of factor.
 
 Each ``*_factors`` function takes the Block and its :class:`~iso.adjust.layout.Layout` and returns a list of
 factors (or a graph); :func:`build_graph` puts them together and records where each kind lies in the graph

@@ -1,6 +1,6 @@
 """GTSAM keys of the iso factor graph: the one place where keys are made, described and checked.
 
-Every variable of the integrated-sensor-orientation graph (DESIGN.md "The factor graph") belongs to one key
+Every variable of the integrated-sensor-orientation graph (docs/DESIGN.md "The factor graph") belongs to one key
 family; its key is ``gtsam.symbol(letter, index)``:
 
 ======  ============  ====================================  ==================  ===============================

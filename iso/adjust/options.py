@@ -39,7 +39,7 @@ class AdjustOptions:
     * ``lever_arm``: 'auto' (unknown with a prior of ``mount.lever_arm_sigma_m`` unless that is 0), 'estimate'
       (unknown; needs σ > 0), 'fixed' (the mount's value).
     * ``attitude_noise``: how the project's attitude σ map to the body-axes rotation error of the INS factor.
-      'axes' (as DESIGN.md and the direct method take them): roll/pitch/heading σ are those of body x/y/z; for
+      'axes' (as docs/DESIGN.md and the direct method take them): roll/pitch/heading σ are those of body x/y/z; for
       'opk'/'pok' the angle σ are those of the camera axes each angle turns about, mapped by the mount.
       'euler': σ of the Euler angles themselves, propagated through the convention's Jacobian at each image.
     * ``self_calibration``: estimate focal length and principal point (prior σ ``calibration_sigma_px``); the

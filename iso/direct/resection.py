@@ -1,6 +1,6 @@
 """Single-image resection from ground control points: OpenCV start, GTSAM refinement, marginal covariance.
 
-The first step of the paper's direct orientation method (Zhao & Qi §2.3; DESIGN.md "direct method"): the EO of
+The first step of the paper's direct orientation method (Zhao & Qi §2.3; docs/DESIGN.md "direct method"): the EO of
 every calibration image from the GCPs it sees, with an honest covariance.
 
 * Starts: ``cv2.solvePnP`` (SQPnP and EPnP) and, for >= 6 points, ``solvePnPRansac``, with the camera matrix and

@@ -1,4 +1,4 @@
-"""Typed, validated records of a photogrammetric block, in the local frame (DESIGN.md "Data flow").
+"""Typed, validated records of a photogrammetric block, in the local frame (docs/DESIGN.md "Data flow").
 
 The readers (:mod:`iso.project`) turn a project folder into a :class:`Block`; every algorithm takes a Block (or
 parts of it) and never reads files. Bulk measurements are N-row numpy arrays, not lists of small objects.
@@ -33,6 +33,22 @@ def _frozen_array(a, dtype=float, shape_tail: tuple[int, ...] = (), name: str = 
     return arr
 
 
+def _check_fields(obj, table: str, vectors, scalars, positive_vectors: bool = False) -> None:
+    """Freeze and check the fields of a frozen dataclass read from ``[table]``: ``vectors`` 3 finite numbers (> 0
+    with ``positive_vectors``), ``scalars`` a finite number >= 0; an InputError names ``table.field``."""
+    for name in vectors:
+        v = _frozen_array(getattr(obj, name))
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or (positive_vectors and np.any(v <= 0)):
+            what = "3 numbers > 0" if positive_vectors else "3 finite numbers"
+            raise InputError(f"{table}.{name} must be {what}, got {v.tolist()}")
+        object.__setattr__(obj, name, v)
+    for name in scalars:
+        s = float(getattr(obj, name))
+        if not np.isfinite(s) or s < 0:
+            raise InputError(f"{table}.{name} must be a finite number >= 0, got {s}")
+        object.__setattr__(obj, name, s)
+
+
 @dataclass(frozen=True)
 class Mount:
     """How the camera sits on the IMU (FORMAT.md ``[mount]``).
@@ -63,16 +79,7 @@ class Mount:
         from iso.geometry.rotations import check_rotation
 
         object.__setattr__(self, "R_c2b", _frozen_array(check_rotation(self.R_c2b, "mount.nominal")))
-        for name in ("lever_arm_m", "boresight_deg"):
-            v = _frozen_array(getattr(self, name))
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise InputError(f"mount.{name} must be 3 finite numbers, got {v.tolist()}")
-            object.__setattr__(self, name, v)
-        for name in ("lever_arm_sigma_m", "boresight_sigma_deg"):
-            s = float(getattr(self, name))
-            if not np.isfinite(s) or s < 0:
-                raise InputError(f"mount.{name} must be a finite number >= 0, got {s}")
-            object.__setattr__(self, name, s)
+        _check_fields(self, "mount", ("lever_arm_m", "boresight_deg"), ("lever_arm_sigma_m", "boresight_sigma_deg"))
 
 
 @dataclass(frozen=True)
@@ -92,16 +99,8 @@ class GnssInsSettings:
             raise InputError(f"gnss_ins.attitude must be one of {ATTITUDE_CONVENTIONS}, got {self.attitude!r}")
         if self.attitude_bias not in BIAS_MODELS:
             raise InputError(f"gnss_ins.attitude_bias must be one of {BIAS_MODELS}, got {self.attitude_bias!r}")
-        for name in ("position_sigma_m", "attitude_sigma_deg"):
-            v = _frozen_array(getattr(self, name))
-            if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise InputError(f"gnss_ins.{name} must be 3 numbers > 0, got {v.tolist()}")
-            object.__setattr__(self, name, v)
-        for name in ("attitude_bias_sigma_deg", "attitude_bias_walk_deg_per_sqrt_s"):
-            s = float(getattr(self, name))
-            if not np.isfinite(s) or s < 0:
-                raise InputError(f"gnss_ins.{name} must be a finite number >= 0, got {s}")
-            object.__setattr__(self, name, s)
+        _check_fields(self, "gnss_ins", ("position_sigma_m", "attitude_sigma_deg"),
+                      ("attitude_bias_sigma_deg", "attitude_bias_walk_deg_per_sqrt_s"), positive_vectors=True)
 
 
 @dataclass(frozen=True)

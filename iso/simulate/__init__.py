@@ -5,6 +5,9 @@ it, plus its :class:`Truth`); ``write_flight(folder, flight)`` writes it as a pr
 Settings come from a preset (:mod:`iso.simulate.presets`) changed by dotted keys
 (:func:`iso.simulate.overrides.apply_overrides`). A multi-camera rig (``rig.*``, the ``oblique-rig`` preset) gives
 one images row per (exposure, camera), with one GNSS/INS record per exposure.
+
+Owns the simulated flights and their truth; may import only :mod:`iso.geometry`, :mod:`iso.project` and the root
+modules (:mod:`iso.errors`, :mod:`iso.textio`, :mod:`iso.progress`) (docs/DESIGN.md, "The stage map").
 """
 
 from iso.simulate.flight import CameraTruth, SimulatedFlight, Truth, simulate

@@ -1,6 +1,6 @@
 """A whole simulated flight: plan, true trajectory, terrain, points, measurements, sensor errors -> a Block.
 
-The physics (DESIGN.md "The two GNSS/INS factors", CONVENTIONS.md §2):
+The physics (docs/DESIGN.md "The two GNSS/INS factors", CONVENTIONS.md §2):
 
 * True body attitude ``R_b^l = R_n^l(P) R_b^n(roll, pitch, heading)``: level in NED at the aircraft, heading =
   planned track + crab + wander, pitch = cruise pitch + wander. True camera ``R_c^l = R_b^l M B`` (M the
