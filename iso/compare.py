@@ -1,23 +1,28 @@
 """The method comparison (the paper's experiment, extended): the same check points, four ways to orient the images.
 
+Owns the comparison (:func:`compare_methods`), a simulated project's truth (:func:`read_truth`) and the evaluation
+of an EO on the check points (:func:`evaluate_calibration`, :func:`measure_check_points`, :func:`attitude_error_deg`).
+Calibrates through :mod:`iso.methods`; may import it and the stages below it, never :mod:`iso.report` or
+:mod:`iso.commands` (docs/DESIGN.md, "The stage map").
+
 On the evaluation flight (the production project if one is given, else the calibration project itself):
 
 * ``raw``        -- direct georeferencing with the project's a priori mount (boresight and lever arm): the
   GNSS/INS as recorded;
 * ``direct``     -- direct georeferencing with the boresight of the two-step direct method (the paper's: resection,
-  then least squares; :func:`iso.direct.calibrate_direct`) estimated on the calibration flight;
-* ``iso``        -- direct georeferencing with the one-step ISO calibration (:func:`iso.adjust.calibrate_iso`);
+  then least squares; :class:`iso.methods.DirectMethod`) estimated on the calibration flight;
+* ``iso``        -- direct georeferencing with the one-step ISO calibration (:class:`iso.methods.IsoMethod`);
 * ``adjustment`` -- the integrated block adjustment of the evaluation flight itself (:func:`iso.adjust.adjust_block`:
   with its GCPs on the calibration flight; with the ISO calibration as prior and the tie points on a production
   flight, which has no GCPs);
 * ``truth``      -- (simulated projects only) direct georeferencing with the true boresight and lever arm: the
   best any calibration can do with these GNSS/INS records.
 
-Per method: the calibration (boresight +/- sigma), the check-point errors and statistics (:mod:`iso.georef.checkpoints`),
-and the attitude error of every image against the reference (geodesic angle, and per Euler angle in the paper's
-phi-omega-kappa in the output CRS, as its Figures 3-5). The reference is the truth for a simulated project
-(``truth/images.csv``), else the block adjustment. A method that fails is reported with its reason, and the
-others still run. A project without check points is an InputError: there would be nothing to compare.
+Per method: the calibration (boresight +/- sigma), the check-point errors and statistics
+(:mod:`iso.georef.checkpoints`), and the attitude error of every image against the reference (geodesic angle, and
+per Euler angle in the paper's phi-omega-kappa in the output CRS, as its Figures 3-5). The reference is the truth
+for a simulated project (``truth/images.csv``), else the block adjustment. A method that fails is reported with its
+reason, and the others still run. A project without check points is an InputError: there would be nothing to compare.
 """
 
 from __future__ import annotations
@@ -29,10 +34,17 @@ from pathlib import Path
 import numpy as np
 
 from iso.errors import InputError, IsoError
+from iso.methods import METHODS as CALIBRATION_METHODS
+from iso.methods import calibration_from_direct  # its home is iso.methods; re-exported under its old name
 
+__all__ = ["LABELS", "METHODS", "Comparison", "Evaluation", "TruthRecord", "as_calibration", "attitude_error_deg",
+           "calibration_from_direct", "compare_methods", "eo_from_adjustment", "evaluate_calibration",
+           "measure_check_points", "read_truth"]
+
+#: The rows of a comparison, in order ('direct' and 'iso' are the calibration methods of :mod:`iso.methods`).
 METHODS = ("raw", "direct", "iso", "adjustment", "truth")
-LABELS = {"raw": "raw GNSS/INS (a priori mount)", "direct": "direct method (two-step, paper)",
-          "iso": "ISO calibration (one-step)", "adjustment": "integrated block adjustment",
+LABELS = {"raw": "raw GNSS/INS (a priori mount)", "direct": CALIBRATION_METHODS["direct"].label,
+          "iso": CALIBRATION_METHODS["iso"].label, "adjustment": "integrated block adjustment",
           "truth": "true boresight (simulation)"}
 
 
@@ -98,8 +110,11 @@ def read_truth(folder, block) -> TruthRecord | None:
 
 # -------------------------------------------------------------------------------------------------- results
 @dataclass
-class MethodResult:
-    """One method of the comparison. ``failure`` is the reason when it could not run (everything else None)."""
+class Evaluation:
+    """One method of the comparison, evaluated on the check points: its calibration, EO, check-point errors and
+    per-image attitude error against the reference; ``adjustment`` / ``calibration_result``: the adjustment behind
+    it (of the evaluation flight / of the calibration flight), if any. ``failure`` is the reason when it could not
+    run (everything else None)."""
 
     name: str
     label: str
@@ -120,11 +135,11 @@ class Comparison:
     block: object
     reference: str
     R_c2l_reference: np.ndarray | None
-    methods: list[MethodResult] = field(default_factory=list)
+    methods: list[Evaluation] = field(default_factory=list)
     truth: TruthRecord | None = None
     notes: list[str] = field(default_factory=list)
 
-    def method(self, name: str) -> MethodResult | None:
+    def method(self, name: str) -> Evaluation | None:
         return next((m for m in self.methods if m.name == name), None)
 
     def rmse_table(self) -> list[dict]:
@@ -139,18 +154,6 @@ class Comparison:
 
 
 # ------------------------------------------------------------------------------------------------ adapters
-def calibration_from_direct(dc, block):
-    """A :class:`iso.direct.DirectCalibration` as a :class:`iso.project.results.Calibration` (method 'direct')."""
-    from iso.project.results import Calibration
-
-    b = dc.boresight
-    return Calibration(method="direct", boresight_deg=b.boresight_deg, boresight_cov_deg2=b.cov_deg2,
-                       lever_arm_m=dc.lever_arm_m, lever_arm_cov_m2=dc.lever_arm_cov_m2, sigma0=b.sigma0,
-                       n_images=len(dc.pairs.image_ids), converged=bool(b.converged),
-                       extra={"estimator": dc.estimator, "lever_arm_source": dc.lever_arm_source,
-                              "skipped_images": len(dc.resections.skipped)})
-
-
 def as_calibration(obj):
     """A Calibration from what a calibration function returns (a Calibration, or a result carrying one)."""
     from iso.project.results import Calibration
@@ -185,22 +188,56 @@ def eo_from_adjustment(block, result, method: str = "adjustment"):
               extra={"pose_cov": getattr(result, "pose_cov", None) is not None})
 
 
-# -------------------------------------------------------------------------------------------------- compare
-def _evaluate(comp: Comparison, m: MethodResult, terrain) -> None:
+# ----------------------------------------------------------------------------------------------- evaluation
+def measure_check_points(block, eo, method: str, *, terrain=None):
+    """The check-point errors (:class:`iso.georef.checkpoints.CheckPointErrors`) of ``eo`` on ``block``: every
+    check point measured by multi-ray intersection (on ``terrain`` if seen by one image only), against its surveyed
+    coordinates; None if the block has no check points."""
     from iso.georef.checkpoints import check_point_errors, measure_points
+
+    if not np.any(block.points.mask("check")):
+        return None
+    return check_point_errors(block, measure_points(block, eo, terrain=terrain), method)
+
+
+def attitude_error_deg(eo, R_c2l_reference, valid=None) -> np.ndarray:
+    """(N,) geodesic angle (deg) between the reference attitude of every image (``R_c2l_reference`` (N, 3, 3),
+    ``valid`` where it is known; default everywhere) and the EO's; NaN where either is missing."""
     from iso.geometry.rotations import geodesic_angle_deg
 
+    err = np.full(len(eo), np.nan)
+    ok = np.asarray(eo.valid, dtype=bool)
+    if valid is not None:
+        ok = np.asarray(valid, dtype=bool) & ok
+    err[ok] = geodesic_angle_deg(np.asarray(R_c2l_reference)[ok], eo.R_c2l[ok])
+    return err
+
+
+def evaluate_calibration(block, calibration, name: str, label: str | None = None, *, terrain=None,
+                         reference=None) -> Evaluation:
+    """``calibration`` applied to ``block`` (:func:`iso.georef.georeference`, EO method ``name``) and evaluated:
+    its check-point errors (None without check points) and, with ``reference`` = ``(R_c2l, valid)`` (``valid``
+    None: every image), the attitude error of every image."""
+    from iso.georef import georeference
+
+    m = Evaluation(name, label if label is not None else LABELS.get(name, name), calibration=calibration)
+    m.eo = georeference(block, calibration, method=name)
+    m.errors = measure_check_points(block, m.eo, name, terrain=terrain)
+    if reference is not None:
+        m.attitude_error_deg = attitude_error_deg(m.eo, *reference)
+    return m
+
+
+# -------------------------------------------------------------------------------------------------- compare
+def _evaluate(comp: Comparison, m: Evaluation, terrain) -> None:
     blk = comp.block
-    m.errors = check_point_errors(blk, measure_points(blk, m.eo, terrain=terrain), m.name)
+    m.errors = measure_check_points(blk, m.eo, m.name, terrain=terrain)
     if comp.R_c2l_reference is not None:
-        err = np.full(len(blk.images), np.nan)
-        ok = m.eo.valid
-        err[ok] = geodesic_angle_deg(comp.R_c2l_reference[ok], m.eo.R_c2l[ok])
-        m.attitude_error_deg = err
+        m.attitude_error_deg = attitude_error_deg(m.eo, comp.R_c2l_reference)
 
 
-def _run(comp: Comparison, name: str, fn, terrain, progress) -> MethodResult:
-    m = MethodResult(name, LABELS[name])
+def _run(comp: Comparison, name: str, fn, terrain, progress) -> Evaluation:
+    m = Evaluation(name, LABELS[name])
     try:
         fn(m)
         _evaluate(comp, m, terrain)
@@ -249,15 +286,13 @@ def compare_methods(calibration_block, production_block=None, *, calibration_tru
         m.eo = georeference(evaluation, m.calibration, method="raw")
 
     def direct(m):
-        from iso.direct import calibrate_direct
-
-        m.calibration = calibration_from_direct(calibrate_direct(calibration_block), calibration_block)
+        m.calibration = CALIBRATION_METHODS["direct"].calibrate(calibration_block).calibration()
         m.eo = georeference(evaluation, m.calibration, method="direct")
 
     def iso_method(m):
         m.calibration = _iso_calibration(calibration_block, options_cal, iso_cal)
         if production_block is not None:  # else its adjustment is the 'adjustment' method's, reported there
-            m.calibration_result = iso_cal[1]
+            m.calibration_result = iso_cal[0].adjustment
         m.eo = georeference(evaluation, m.calibration, method="iso")
 
     def adjustment(m):
@@ -265,7 +300,7 @@ def compare_methods(calibration_block, production_block=None, *, calibration_tru
 
         if production_block is None:  # the same adjustment as the ISO calibration: run it once
             _iso_calibration(calibration_block, options_cal, iso_cal)
-            m.adjustment = iso_cal[1]
+            m.adjustment = iso_cal[0].adjustment
         else:
             cal = _iso_calibration(calibration_block, options_cal, iso_cal)
             m.adjustment = adjust_block(evaluation, calibration=cal, options=options.with_(pose_sigmas=True))
@@ -298,10 +333,8 @@ def compare_methods(calibration_block, production_block=None, *, calibration_tru
 
 
 def _iso_calibration(block, options, cache: list):
-    """The ISO calibration of ``block``, computed once per comparison (``cache``: [Calibration, result])."""
+    """The ISO calibration of ``block`` (:class:`iso.methods.IsoMethod`), computed once per comparison (``cache``:
+    [its :class:`iso.methods.MethodResult`]); a rig's has no one calibration (an InputError, each time)."""
     if not cache:
-        from iso.adjust import calibrate_iso
-
-        result = calibrate_iso(block, options)
-        cache += [as_calibration(result), result]
-    return cache[0]
+        cache.append(CALIBRATION_METHODS["iso"].calibrate(block, options))
+    return cache[0].calibration()

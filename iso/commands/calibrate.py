@@ -7,9 +7,11 @@ camera in ``DIR/report_<camera>/``. Exit 0; 2 on bad input (one line on stderr);
 when sigma0 exceeds :data:`iso.commands.results.MAX_SIGMA0` without ``--accept-misfit`` (refused: only the summary,
 the report and the method's residual files are written, marked REFUSED).
 
-Methods are a dispatch table, :data:`METHODS`: name -> :class:`Method` (help text, a function adding the method's
-own options to an argument group, and ``run(block, args) -> MethodResult``). To add a method, add an entry;
-its option names must not clash with another method's (prefix them if in doubt).
+The methods are the library's (:data:`iso.methods.METHODS`: ``calibrate(block, options, camera=...) ->
+iso.methods.MethodResult``); this command adds, per method, :data:`METHOD_COMMANDS`: its options (an argument
+group, and the arguments -> the method's options) and what it writes of a result (:class:`Outputs`). To add a
+method, add it to the library and an entry here; its option names must not clash with another method's (prefix
+them if in doubt).
 """
 
 from __future__ import annotations
@@ -21,12 +23,13 @@ from typing import Callable
 
 import numpy as np
 
-from iso.commands.adjust import iso_method_arguments, run_iso_method
+from iso.commands.options import add_adjust_options, options_from_args, print_warnings
+from iso.methods import METHODS
 
 
 @dataclass(frozen=True)
-class MethodResult:
-    """What a method gives back, before anything is written.
+class Outputs:
+    """What ``iso calibrate`` writes of a :class:`iso.methods.MethodResult`, before anything is written.
 
     ``write(out, accepted)`` writes what a production flight applies -- calibration.json, or one
     calibration_<camera>.json per camera; eo.csv for the iso method -- with the accepted misfits (``accepted``, a
@@ -34,7 +37,7 @@ class MethodResult:
     ``summary(status)`` is the summary (Markdown), with the line ``status`` (a refusal, an accepted misfit) if given.
     ``diagnostics``: files that show the residuals (name -> text), written even when the result is refused.
     ``reports``: ``[(folder, report data)]``, '' for DIR itself. ``misfits``: the solutions whose sigma0 exceeds
-    the limit. ``adjustment``: the ISO result, if any.
+    the limit.
     """
 
     write: Callable
@@ -42,14 +45,18 @@ class MethodResult:
     diagnostics: dict = field(default_factory=dict)
     reports: list = field(default_factory=list)
     misfits: tuple = ()
-    adjustment: object = None
 
 
 @dataclass(frozen=True)
-class Method:
+class MethodCommand:
+    """How ``iso calibrate`` drives one method of :data:`iso.methods.METHODS`: the help text, a function adding the
+    method's own options to an argument group, one making the method's options of the parsed arguments, and
+    ``outputs(result, options) -> Outputs``."""
+
     help: str
     add_arguments: Callable[[argparse._ArgumentGroup], None]
-    run: Callable[[object, argparse.Namespace], MethodResult]
+    options: Callable[[argparse.Namespace], object]
+    outputs: Callable[[object, object], Outputs]
 
 
 # ------------------------------------------------------------------------------------------- direct method
@@ -60,10 +67,11 @@ def _direct_arguments(group) -> None:
     group.add_argument("--weighted-small-angle", action="store_true",
                        help="direct: weight the small-angle equations by their covariance (default: unit weights, "
                             "as the paper)")
-    group.add_argument("--lever-arm", choices=("auto", "estimate", "mount"), default="auto",
+    group.add_argument("--lever-arm", choices=("auto", "estimate", "fixed", "mount"), default="auto",
                        help="direct: estimate the lever arm from the resection centres (two-step), keep the "
-                            "mount's, or auto (default): the two-step estimate combined with the mount's value and "
-                            "its lever_arm_sigma_m (the mount's value when that sigma is 0)")
+                            "mount's (fixed; 'mount' is its old name), or auto (default): the two-step estimate "
+                            "combined with the mount's value and its lever_arm_sigma_m (the mount's value when that "
+                            "sigma is 0); the same words as the ISO adjustment's --lever-arm")
     group.add_argument("--max-resection-sigma-deg", type=float, default=None, metavar="DEG",
                        help="direct: skip images whose resection rotation sigma exceeds this (default 1)")
 
@@ -105,68 +113,31 @@ def _direct_images_csv(cal) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _estimate_dict(est) -> dict:
-    return {"boresight_deg": est.boresight_deg, "boresight_cov_deg2": est.cov_deg2, "sigma0": est.sigma0,
-            "weighted": est.weighted, "dof": est.dof, "iterations": est.iterations, "converged": est.converged,
-            "boresight_cov_a_posteriori_deg2": est.cov_a_posteriori_deg2}
+def _direct_options(args):
+    from iso.methods import DirectOptions
+
+    return DirectOptions(estimator=args.estimator, lever_arm=args.lever_arm,
+                         small_angle_weighted=args.weighted_small_angle,
+                         max_sigma_rot_deg=args.max_resection_sigma_deg)
 
 
-def _direct_calibration(cal, gi):
-    """The calibration.json record of one camera's :class:`iso.direct.DirectCalibration`."""
-    from iso.project.results import Calibration
-
-    est = cal.boresight
-    extra = {
-        "estimator": cal.estimator, "camera": cal.camera, "lever_arm_source": cal.lever_arm_source,
-        "rigorous": _estimate_dict(cal.rigorous), "small_angle": _estimate_dict(cal.small_angle),
-        "error_model": {"gcp_survey_errors_shared": True, "ins_attitude_bias": gi.attitude_bias},
-        "n_images_skipped": len(cal.resections.skipped),
-        "skipped_images": [{"image": s.image_id, "n_gcps": s.n_gcps, "reason": s.reason}
-                           for s in cal.resections.skipped],
-    }
-    if cal.lever_arm is not None:
-        extra["lever_arm_sigma0"] = cal.lever_arm.sigma0
-    return Calibration(method="direct", boresight_deg=est.boresight_deg, boresight_cov_deg2=est.cov_deg2,
-                       lever_arm_m=cal.lever_arm_m, lever_arm_cov_m2=cal.lever_arm_cov_m2, sigma0=est.sigma0,
-                       n_images=len(cal.resections), converged=bool(cal.rigorous.converged), extra=extra)
-
-
-def _run_direct(block, args) -> MethodResult:
-    """The direct method on one camera (a one-camera project, or ``--camera``), or on every camera of a rig, each
-    on its own images with its own mount (:func:`iso.commands.results.camera_block`)."""
+def _direct_outputs(result, options) -> Outputs:
+    """The direct method's outputs: one camera (a one-camera project, or ``--camera``), or every camera of a rig,
+    each calibrated on its own images with its own mount (:func:`iso.methods.camera_block`)."""
     from dataclasses import replace
 
-    from iso.commands.results import calibration_record, camera_block, camera_names, direct_misfit
-    from iso.direct import calibrate_direct
-    from iso.errors import NumericalError
+    from iso.commands.results import calibration_record, direct_misfit
     from iso.project.results import write_calibration
     from iso.report import calibration_report
 
-    if args.camera is not None:
-        block.config.camera_index(args.camera)  # an unknown camera is bad input
-    names = [args.camera] if args.camera is not None else camera_names(block)
-    several = len(names) > 1
-    runs, failures = [], []
-    for name in names:
-        sub, _ = camera_block(block, name)
-        try:
-            cal = calibrate_direct(sub, camera=name, estimator=args.estimator, lever_arm=args.lever_arm,
-                                   small_angle_weighted=args.weighted_small_angle,
-                                   max_sigma_rot_deg=args.max_resection_sigma_deg)
-        except NumericalError as exc:
-            if not several:
-                raise
-            failures.append(f"camera {name!r}: {exc}")
-            continue
+    block, records = result.block, result.calibrations
+    runs = []
+    for name, cal in result.solutions.items():
         misfit = direct_misfit(cal.rigorous.sigma0, len(cal.resections),
                                f"the direct method on camera {name!r} of {block.config.name!r}",
                                image_ids=cal.pairs.image_ids, residuals_deg=cal.rigorous.residuals_deg, camera=name)
-        runs.append((name, sub, cal, misfit))
-    if failures:
-        raise NumericalError(f"the direct method failed on {len(failures)} of the {len(names)} cameras -- "
-                             + "; ".join(failures) + " -- calibrate the others one by one with --camera NAME")
-    gi = block.config.gnss_ins
-    records = {name: _direct_calibration(cal, gi) for name, _, cal, _ in runs}
+        runs.append((name, result.block_of(name), cal, misfit))
+    several = len(runs) > 1
 
     def file_of(name, stem, ext):
         return f"{stem}_{name}.{ext}" if several else f"{stem}.{ext}"
@@ -201,8 +172,8 @@ def _run_direct(block, args) -> MethodResult:
                 calibration_report(sub, records[name], reference=resection_reference(sub, cal.resections),
                                    title=f"Calibration of camera {name!r} on {block.config.name}" if several
                                    else None)) for name, sub, cal, _ in runs]
-    return MethodResult(write=write, summary=summary, diagnostics=diagnostics, reports=reports,
-                        misfits=tuple(m for *_, m in runs if m is not None))
+    return Outputs(write=write, summary=summary, diagnostics=diagnostics, reports=reports,
+                   misfits=tuple(m for *_, m in runs if m is not None))
 
 
 def resection_reference(block, resections) -> tuple:
@@ -214,12 +185,46 @@ def resection_reference(block, resections) -> tuple:
                            np.stack([r.C_l for r in resections.resections]))
 
 
-#: The calibration methods, by the name ``--method`` takes.
-METHODS: dict[str, Method] = {
-    "direct": Method("the paper's two-step method: resection per image, then the boresight (Zhao & Qi)",
-                     _direct_arguments, _run_direct),
-    "iso": Method("the one-step ISO block adjustment (GTSAM factor graph; its options are --iso-*)",
-                  iso_method_arguments, run_iso_method),
+# ---------------------------------------------------------------------------------------------- iso method
+def _iso_arguments(group) -> None:
+    """The options of ``iso calibrate --method iso``: those of ``iso adjust``, prefixed ``--iso-``."""
+    add_adjust_options(group, prefix="iso-")
+
+
+def _iso_options(args):
+    return options_from_args(args, prefix="iso_")
+
+
+def _iso_outputs(result, options) -> Outputs:
+    """The iso method's outputs: calibration.json (with ``--camera``, or for one camera; else one
+    calibration_<camera>.json per camera) and eo.csv through :func:`iso.adjust.export.write_results`, the summary,
+    the report(s), the misfit."""
+    from iso.adjust.export import summary_text, write_results
+    from iso.commands.results import adjustment_reports, calibration_record, iso_misfit
+
+    block, adjustment, camera = result.block, result.adjustment, result.camera
+    print_warnings("iso calibrate", adjustment, options)
+    misfit = iso_misfit(adjustment, f"the ISO adjustment of {block.config.name!r}")
+
+    def write(out, accepted):
+        return write_results(out, block, adjustment, camera=camera,
+                             calibration_extra=calibration_record(accepted) or None, summary=False)
+
+    def summary(status):
+        return (f"# iso calibrate --method iso: {block.config.name}\n\nOne-step integrated sensor orientation "
+                "(GTSAM factor graph: poses, tie points, boresight, lever arm, attitude-bias states).\n\n```\n"
+                f"{summary_text(block, adjustment, status=status)}\n```\n")
+
+    return Outputs(write=write, summary=summary, reports=adjustment_reports(block, adjustment, camera),
+                   misfits=() if misfit is None else (misfit,))
+
+
+#: What ``iso calibrate`` adds to each method of :data:`iso.methods.METHODS`, by the name ``--method`` takes.
+METHOD_COMMANDS: dict[str, MethodCommand] = {
+    "direct": MethodCommand("the paper's two-step method: resection per image, then the boresight (Zhao & Qi)",
+                            _direct_arguments, _direct_options, _direct_outputs),
+    "iso": MethodCommand("the one-step ISO block adjustment (GTSAM factor graph; its options are --iso-*)",
+                         _iso_arguments, _iso_options, _iso_outputs),
 }
 
 
@@ -227,7 +232,7 @@ METHODS: dict[str, Method] = {
 def register(subparsers) -> None:
     from iso.commands.results import MAX_SIGMA0, add_accept_misfit_argument
 
-    methods = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
+    methods = "; ".join(f"{name}: {METHOD_COMMANDS[name].help}" for name in METHODS)
     p = subparsers.add_parser("calibrate", help="estimate the boresight (and lever arm) from a calibration flight",
                               description="Calibrate the boresight and lever arm of a project (FORMAT.md) and "
                                           "write DIR/calibration.json, DIR/summary.md and the report (report.html, "
@@ -242,8 +247,8 @@ def register(subparsers) -> None:
                    "every camera; with several, one calibration_<camera>.json each)")
     p.add_argument("--no-figures", action="store_true", help="write the report without figures")
     add_accept_misfit_argument(p)
-    for name, method in METHODS.items():
-        method.add_arguments(p.add_argument_group(f"{name} method options"))
+    for name in METHODS:
+        METHOD_COMMANDS[name].add_arguments(p.add_argument_group(f"{name} method options"))
     p.set_defaults(func=run)
 
 
@@ -257,18 +262,22 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise InputError("--out must be a folder", file=out, column="--out")
     block = load_project(args.project)
-    result = METHODS[args.method].run(block, args)
-    misfits = list(result.misfits)
+    if args.camera is not None:
+        block.config.camera_index(args.camera)  # an unknown camera is bad input, before the options are read
+    command = METHOD_COMMANDS[args.method]
+    options = command.options(args)
+    outputs = command.outputs(METHODS[args.method].calibrate(block, options, camera=args.camera), options)
+    misfits = list(outputs.misfits)
     refused = bool(misfits) and not args.accept_misfit
     status = status_line(misfits, args.accept_misfit)
     out.mkdir(parents=True, exist_ok=True)
-    summary = result.summary(status)
+    summary = outputs.summary(status)
     (out / "summary.md").write_text(summary, encoding="utf-8")
-    for name, text in result.diagnostics.items():
+    for name, text in outputs.diagnostics.items():
         (out / name).write_text(text, encoding="utf-8")
     if not refused:
-        result.write(out, misfits)
-    reports = mark_reports(result.reports, misfits, refused)
+        outputs.write(out, misfits)
+    reports = mark_reports(outputs.reports, misfits, refused)
     for folder, data in reports:
         write_report(out / folder, data, figures=not args.no_figures)
     print(summary, end="")

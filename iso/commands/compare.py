@@ -14,7 +14,7 @@ import argparse
 import sys
 from dataclasses import replace
 
-from iso.commands.georef import add_terrain_arguments, load_terrain, prepare_out_dir
+from iso.commands.options import add_terrain_arguments, load_terrain, prepare_out_dir
 from iso.commands.results import MAX_SIGMA0
 
 DESCRIPTION = """\
@@ -26,7 +26,7 @@ CALIBRATION_PROJECT. The attitude reference is the truth of a simulated project,
 
 
 def register(subparsers) -> None:
-    from iso.commands.adjust import add_gnss_and_start_options
+    from iso.commands.options import add_gnss_and_start_options
     from iso.commands.results import add_accept_misfit_argument
     from iso.compare import METHODS
 
@@ -131,7 +131,7 @@ def _result_of_record(cal):
 
 
 def run(args) -> int:
-    from iso.commands.adjust import gnss_and_start_from_args
+    from iso.commands.options import gnss_and_start_from_args
     from iso.commands.results import calibration_record, mark_reports, refusal
     from iso.compare import compare_methods, read_truth
     from iso.errors import InputError
@@ -147,9 +147,9 @@ def run(args) -> int:
     evaluation = prod_block if prod_block is not None else cal_block
     if not evaluation.points.mask("check").any():
         where = args.production or args.calibration_project
-        raise InputError(f"the project has no check points (role 'check' in points.csv), so there is nothing to "
-                         f"compare the methods on; add check points or pass --production with a flight that has "
-                         f"them", file=f"{where}/points.csv")
+        raise InputError("the project has no check points (role 'check' in points.csv), so there is nothing to "
+                         "compare the methods on; add check points or pass --production with a flight that has "
+                         "them", file=f"{where}/points.csv")
     out = prepare_out_dir(args.out, [args.calibration_project, args.production])
     options = None
     try:

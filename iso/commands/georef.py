@@ -7,7 +7,7 @@ Writes into DIR: ``eo.csv`` (the corrected EO of every image in the output CRS, 
 
 from __future__ import annotations
 
-from pathlib import Path
+from iso.commands.options import add_terrain_arguments, load_terrain, prepare_out_dir
 
 DESCRIPTION = """\
 Apply a calibration (calibration.json of either method: boresight and lever arm with their covariances) to the
@@ -15,43 +15,6 @@ GNSS/INS records of a flight -- the production case, no GCPs needed -- and write
 orientation with sigmas propagated from the calibration's covariance and the GNSS/INS sigmas. Check points, if
 the project has any, are measured by multi-ray intersection (one-ray points need --terrain) and compared with
 their surveyed coordinates."""
-
-
-def add_terrain_arguments(p) -> None:
-    p.add_argument("--terrain", metavar="FILE", help="terrain for check points seen by one image only: an ESRI "
-                   "ASCII grid (.asc) or a mesh open3d reads (.ply, .obj, ...), ellipsoidal heights")
-    p.add_argument("--terrain-crs", metavar="CRS", help="CRS of the terrain file (default: the points' CRS)")
-    p.add_argument("--terrain-sigma-m", type=float, default=0.0, metavar="M",
-                   help="height sigma of the terrain, m (default 0)")
-
-
-def load_terrain(args, block):
-    """The terrain of --terrain (or None), in the frame of ``block``."""
-    if not getattr(args, "terrain", None):
-        return None
-    from iso.georef.dem import read_terrain
-    from iso.errors import InputError
-    from iso.geometry.frames import parse_crs
-
-    if args.terrain_sigma_m < 0:
-        raise InputError("must be >= 0", column="--terrain-sigma-m")
-    crs = args.terrain_crs or block.config.points_crs
-    parse_crs(crs)
-    return read_terrain(args.terrain, block.frame, crs=crs, sigma_height_m=args.terrain_sigma_m)
-
-
-def prepare_out_dir(out, inputs) -> Path:
-    """Create the output folder; refuse one that is a project folder given as input (never write into inputs)."""
-    from iso.errors import InputError
-
-    out = Path(out)
-    for folder in inputs:
-        if folder is not None and out.resolve() == Path(folder).resolve():
-            raise InputError("the output folder must not be an input project folder", column="--out")
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a folder", file=out, column="--out")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
 
 
 def register(subparsers) -> None:

@@ -11,17 +11,19 @@ calibration.json. The diagnosis names the factor type carrying the misfit: for t
 :func:`iso.adjust.export.sigma0_diagnosis`; for the direct method, the sigma0 of its rigorous estimate, i.e. how
 far the resected attitudes disagree with the INS ones against their declared sigmas (:func:`direct_misfit`).
 
-**Cameras.** :func:`camera_block` is the block of one camera of a rig (its images, their measurements, its own
-mount as the project's mount), on which the one-camera code (the direct method, the calibration report, direct
-georeferencing) works unchanged; :func:`adjustment_reports` makes the report of an adjustment, one per camera of a
-rig, each in ``report_<camera>/``.
+**Cameras.** :func:`iso.methods.camera_block` is the block of one camera of a rig (its images, their measurements,
+its own mount as the project's mount), on which the one-camera code (the direct method, the calibration report,
+direct georeferencing) works unchanged; :func:`adjustment_reports` makes the report of an adjustment, one per
+camera of a rig, each in ``report_<camera>/``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
+
+from iso.methods import camera_block, camera_names
 
 #: A calibration or an adjustment whose sigma0 exceeds this is refused unless ``--accept-misfit``: far beyond any
 #: draw of a right stochastic model (sigma0 5 is a chi2 25 times its degrees of freedom) and beyond what the usual
@@ -147,36 +149,6 @@ def refusal(misfits, out, shown: list[str]):
 
 
 # --------------------------------------------------------------------------------------------------- cameras
-def camera_block(block, camera: str):
-    """``(block of one camera, rows)``: the images of ``camera`` (``rows`` into ``block.images``), the observations
-    of those images, the project's points, and that camera as the only one with its own mount as ``[mount]``, so
-    that one-camera code applies its mount. Each image is its own exposure there (one image per exposure of one
-    camera)."""
-    from iso.project.block import Images, Observations
-
-    cfg = block.config
-    c = cfg.camera_index(camera)
-    if len(cfg.cameras) == 1:
-        return block, np.arange(len(block.images))
-    imgs, obs = block.images, block.observations
-    rows = np.flatnonzero(np.asarray(imgs.camera) == c)
-    images = Images(ids=imgs.ids[rows], time_s=imgs.time_s[rows], strip=imgs.strip[rows],
-                    camera=np.zeros(len(rows), dtype=np.int64), position_l=imgs.position_l[rows],
-                    lat_lon_h=imgs.lat_lon_h[rows], angles_deg=imgs.angles_deg[rows], R_b2l=imgs.R_b2l[rows],
-                    sigma_position_m=imgs.sigma_position_m[rows], sigma_attitude_deg=imgs.sigma_attitude_deg[rows])
-    new_index = np.full(len(imgs), -1, dtype=np.int64)
-    new_index[rows] = np.arange(len(rows))
-    keep = new_index[obs.image_index] >= 0
-    observations = Observations(image_index=new_index[obs.image_index[keep]], point_id=obs.point_id[keep],
-                                uv_px=obs.uv_px[keep], sigma_px=obs.sigma_px[keep])
-    config = replace(cfg, cameras=(cfg.cameras[c],), mount=cfg.mount_of(c), mounts=())
-    return replace(block, config=config, images=images, observations=observations), rows
-
-
-def camera_names(block) -> list[str]:
-    return [c.name for c in block.config.cameras]
-
-
 def adjustment_reference(block, result, rows=None) -> tuple:
     """The adjusted EO as the report's per-image reference attitude (of ``block``'s images, or of the images at
     ``rows`` of the adjusted block for a camera's block); images the adjustment left out are invalid."""

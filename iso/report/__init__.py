@@ -6,7 +6,9 @@
 * :func:`write_report` writes ``report.json``, ``figures/*.png``, ``report.md`` and ``report.html`` into a result
   folder; :func:`render_report` (``iso report DIR``) makes them again from ``DIR/report.json``.
 
-matplotlib is imported only when figures are drawn.
+Owns the report's schema and rendering; the numbers in it come from the library (:mod:`iso.compare`'s evaluation,
+:mod:`iso.georef`, the adjustment's result). May import :mod:`iso.compare` and the stages below it, never
+:mod:`iso.commands` (docs/DESIGN.md). matplotlib is imported only when figures are drawn.
 """
 
 from __future__ import annotations

@@ -281,6 +281,8 @@ def _reference_centres(comp):
 def georef_report(block, calibration, eo, errors=None, *, reference=None, title: str | None = None) -> dict:
     """The report data of ``iso georef``: one method (the calibration applied), check points if any, and the
     attitude error per image against ``reference`` = ``(name, R_c2l, C_l)`` if given (a simulation's truth)."""
+    from iso.compare import attitude_error_deg
+
     data = _skeleton(block, "georef", title or f"Direct georeferencing of {block.config.name}")
     data["methods"].append(_method_entry(eo.method, f"direct georeferencing ({calibration.method})", calibration,
                                          errors, None))
@@ -289,8 +291,7 @@ def georef_report(block, calibration, eo, errors=None, *, reference=None, title:
         name, R_ref, C_ref = reference
         data["reference"] = data["attitude"]["reference"] = name
         data["attitude"]["reference_deg"] = clean(attitude_angles(block, (R_ref, C_ref)))
-        data["attitude_error_deg"][eo.method] = clean(_attitude_error_deg(R_ref, np.ones(len(eo), dtype=bool),
-                                                                          eo))
+        data["attitude_error_deg"][eo.method] = clean(attitude_error_deg(eo, R_ref))
     if errors is None:
         data["notes"].append("the project has no check points: no accuracy can be reported")
     else:
@@ -311,30 +312,30 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, a
     camera's part of it; default ``block``). If the project has check points, both methods measure them by
     direct georeferencing (multi-ray intersection; points seen by one image are listed as skipped).
     """
-    from iso.georef.checkpoints import check_point_errors, measure_points
-    from iso.georef import calibration_from_mount, georeference
+    from iso.compare import evaluate_calibration
+    from iso.georef import calibration_from_mount
 
     data = _skeleton(block, "calibration", title or f"Calibration on {block.config.name}")
     prior = calibration_from_mount(block)
+    attitude_reference = None
     if reference is not None:
         ref_name, R_ref, C_ref, valid = reference
         valid = np.asarray(valid, dtype=bool)
+        attitude_reference = (R_ref, valid)
         data["reference"] = data["attitude"]["reference"] = ref_name
         data["attitude"]["reference_deg"] = clean(attitude_angles(block, (R_ref, C_ref, valid)))
-    has_check = bool(np.any(block.points.mask("check")))
-    if not has_check:
+    if not np.any(block.points.mask("check")):
         data["notes"].append("the project has no check points: the calibration's accuracy on the ground is shown "
                              "by iso georef or iso compare on a project that has some")
     for name, label, cal in (("a-priori", "raw GNSS/INS (a priori mount)", prior),
                              (calibration.method, f"calibrated ({calibration.method})", calibration)):
-        eo = georeference(block, cal, method=name)
-        errors = check_point_errors(block, measure_points(block, eo), name) if has_check else None
-        data["methods"].append(_method_entry(name, label, cal, errors, None))
-        for pid, reason in (errors.skipped if errors is not None else ()):
+        m = evaluate_calibration(block, cal, name, label, reference=attitude_reference)
+        data["methods"].append(_method_entry(name, label, cal, m.errors, None))
+        for pid, reason in (m.errors.skipped if m.errors is not None else ()):
             data["notes"].append(f"{name}: check point {pid} not measured ({reason})")
-        data["attitude"]["methods"][name] = clean(attitude_angles(block, eo))
+        data["attitude"]["methods"][name] = clean(attitude_angles(block, m.eo))
         if reference is not None:
-            data["attitude_error_deg"][name] = clean(_attitude_error_deg(R_ref, valid, eo))
+            data["attitude_error_deg"][name] = clean(m.attitude_error_deg)
     if adjustment is not None:
         b, h, f, notes = adjustment_extras(calibration.method, adjustment, adjustment_block or block)
         if hasattr(adjustment, "chi2"):
@@ -360,16 +361,6 @@ def image_reference(block, name: str, index, R_c2l, C_l) -> tuple:
     index = np.asarray(index, dtype=np.int64)
     R[index], C[index], valid[index] = R_c2l, C_l, True
     return name, R, C, valid
-
-
-def _attitude_error_deg(R_ref, valid, eo) -> np.ndarray:
-    """(N,) geodesic angle between the reference and the EO's attitude; NaN where either is missing."""
-    from iso.geometry.rotations import geodesic_angle_deg
-
-    err = np.full(len(eo), np.nan)
-    ok = np.asarray(valid, dtype=bool) & np.asarray(eo.valid, dtype=bool)
-    err[ok] = geodesic_angle_deg(np.asarray(R_ref)[ok], eo.R_c2l[ok])
-    return err
 
 
 def _method_entry(name, label, cal, errors, failure) -> dict:

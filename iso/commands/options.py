@@ -1,0 +1,136 @@
+"""The command-line options several commands share (argument helpers only, no subcommand; the commands import them
+from here, none from another command):
+
+* the options of the ISO adjustment (argparse -> :class:`iso.adjust.options.AdjustOptions`): ``iso adjust``'s, the
+  same prefixed ``--iso-`` for ``iso calibrate --method iso``, and the GNSS shift, drift and start options of
+  ``iso compare``;
+* the terrain of ``iso georef`` and ``iso compare`` (``--terrain``), and their output folder (``--out``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from iso.adjust.options import DEFAULT_DRIFT_SIGMA_M_PER_S, GNSS_SHIFT_MODES, LEVER_ARM_MODES, ROBUST_KERNELS, \
+    START_MODES
+from iso.project.block import BIAS_MODELS
+
+
+def _adder(parser, prefix: str):
+    def opt(name, **kw):
+        parser.add_argument(f"--{prefix}{name}", dest=f"{prefix}{name}".replace("-", "_"), **kw)
+    return opt
+
+
+def add_gnss_and_start_options(parser, prefix: str = "") -> None:
+    """The GNSS shift and drift options and the start (also ``iso compare``'s)."""
+    opt = _adder(parser, prefix)
+    opt("gnss-shift", nargs="?", const="strip", choices=GNSS_SHIFT_MODES, default=None, metavar="block|strip",
+        help="estimate an offset of the GNSS positions against the ground: 'block', one 3D offset of the whole "
+             "flight (a datum, geoid or antenna-height error; needs GCPs, which alone tell it from the ground), or "
+             "'strip', one per flight line (a GNSS solution that jumps between strips, e.g. after losing lock in "
+             "the turns). A bare --gnss-shift means strip. Default: none (a warning says when the GNSS heights "
+             "disagree with the GCPs)")
+    opt("gnss-shift-sigma-m", type=float, default=None, metavar="M",
+        help="a priori sigma of each component of a GNSS shift, m (default: 100 m for block, i.e. unknown; 1 m for "
+             "strip)")
+    opt("gnss-drift", action="store_true",
+        help="also estimate a linear drift of the GNSS positions in time, one per shift (the block or each strip): "
+             "GNSS = true + shift + drift (t - t0); needs --gnss-shift")
+    opt("gnss-drift-sigma-m-per-s", type=float, default=DEFAULT_DRIFT_SIGMA_M_PER_S, metavar="M_PER_S",
+        help=f"a priori sigma of each drift component, m/s (default {DEFAULT_DRIFT_SIGMA_M_PER_S:g})")
+    opt("start", choices=START_MODES, default="data",
+        help="starting values of the adjustment: 'data' (default): the image rotations, ground points and boresight "
+             "are first made to agree with the image rays (a few rounds of intersection and resection with the "
+             "GNSS centres held), so that a boresight of degrees or a MEMS INS needs no close a priori value; "
+             "'prior': the GNSS/INS records and the a priori mount as they are")
+
+
+def gnss_and_start_from_args(args, prefix: str = "") -> dict:
+    """The AdjustOptions fields of :func:`add_gnss_and_start_options`."""
+    def get(name):
+        return getattr(args, f"{prefix}{name}")
+
+    return {"gnss_shift": get("gnss_shift"), "gnss_shift_sigma_m": get("gnss_shift_sigma_m"),
+            "gnss_drift": get("gnss_drift"), "gnss_drift_sigma_m_per_s": get("gnss_drift_sigma_m_per_s"),
+            "start": get("start")}
+
+
+def add_adjust_options(parser, prefix: str = "") -> None:
+    """The options of the adjustment; ``prefix`` (e.g. 'iso-') for ``iso calibrate --method iso``."""
+    opt = _adder(parser, prefix)
+    opt("bias", choices=BIAS_MODELS, default=None,
+        help="attitude-bias model (default: the project's gnss_ins.attitude_bias)")
+    opt("knot-interval-s", type=float, default=None, metavar="S",
+        help="random-walk bias: one state per S seconds (default: one per exposure)")
+    add_gnss_and_start_options(parser, prefix)
+    opt("lever-arm", choices=LEVER_ARM_MODES, default="auto",
+        help="auto: unknown unless mount.lever_arm_sigma_m is 0 (default)")
+    opt("self-calibration", action="store_true", help="estimate focal length and principal point")
+    opt("robust", choices=ROBUST_KERNELS, default=None, help="robust kernel on image measurements (sigma0 is then "
+        "that of the robust cost; the plain chi2 is reported beside it)")
+    opt("robust-threshold-px", type=float, default=2.0, metavar="PX", help="robust kernel threshold (default 2)")
+    opt("no-pose-sigmas", action="store_true", help="skip the per-image sigmas of eo.csv")
+    opt("a-posteriori", action="store_true", help="scale every covariance by sigma0^2 (right when all the "
+        "declared sigmas are off by one common factor; default: the declared sigmas)")
+    opt("quiet", action="store_true", help="no progress on stderr")
+
+
+def options_from_args(args, prefix: str = ""):
+    from iso.adjust.options import AdjustOptions
+
+    def get(name):
+        return getattr(args, f"{prefix}{name}")
+
+    return AdjustOptions(bias=get("bias"), bias_knot_interval_s=get("knot_interval_s"),
+                         **gnss_and_start_from_args(args, prefix), lever_arm=get("lever_arm"),
+                         self_calibration=get("self_calibration"), robust=get("robust"),
+                         robust_threshold_px=get("robust_threshold_px"), pose_sigmas=not get("no_pose_sigmas"),
+                         a_posteriori=get("a_posteriori"), quiet=get("quiet"))
+
+
+def print_warnings(command: str, result, options) -> None:
+    """The adjustment's warnings on stderr, also with --quiet (which silences progress, not warnings; without it
+    the adjustment has printed them already)."""
+    if options.quiet:
+        for w in getattr(result, "warnings", ()) or ():
+            print(f"{command}: warning: {w}", file=sys.stderr)
+
+
+# ---------------------------------------------------------------------------------------------- terrain, out
+def add_terrain_arguments(p) -> None:
+    p.add_argument("--terrain", metavar="FILE", help="terrain for check points seen by one image only: an ESRI "
+                   "ASCII grid (.asc) or a mesh open3d reads (.ply, .obj, ...), ellipsoidal heights")
+    p.add_argument("--terrain-crs", metavar="CRS", help="CRS of the terrain file (default: the points' CRS)")
+    p.add_argument("--terrain-sigma-m", type=float, default=0.0, metavar="M",
+                   help="height sigma of the terrain, m (default 0)")
+
+
+def load_terrain(args, block):
+    """The terrain of --terrain (or None), in the frame of ``block``."""
+    if not getattr(args, "terrain", None):
+        return None
+    from iso.georef.dem import read_terrain
+    from iso.errors import InputError
+    from iso.geometry.frames import parse_crs
+
+    if args.terrain_sigma_m < 0:
+        raise InputError("must be >= 0", column="--terrain-sigma-m")
+    crs = args.terrain_crs or block.config.points_crs
+    parse_crs(crs)
+    return read_terrain(args.terrain, block.frame, crs=crs, sigma_height_m=args.terrain_sigma_m)
+
+
+def prepare_out_dir(out, inputs) -> Path:
+    """Create the output folder; refuse one that is a project folder given as input (never write into inputs)."""
+    from iso.errors import InputError
+
+    out = Path(out)
+    for folder in inputs:
+        if folder is not None and out.resolve() == Path(folder).resolve():
+            raise InputError("the output folder must not be an input project folder", column="--out")
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", file=out, column="--out")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
