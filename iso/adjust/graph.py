@@ -128,6 +128,33 @@ def gnss_factors(block, layout) -> list:
     return out
 
 
+def _projection_parts(block, layout):
+    """(camera, kind, mask over ``layout.obs_rows``) in the order the projection factors are built."""
+    cam_of_obs = block.images.camera[block.observations.image_index[layout.obs_rows]]
+    gcp = layout.is_gcp[layout.obs_point]
+    for c in layout.cameras:
+        for kind, mask in (("projection_gcp", gcp), ("projection_tie", ~gcp)):
+            sel = mask & (cam_of_obs == c)
+            if sel.any():
+                yield c, kind, sel
+
+
+def factor_records(block, layout) -> dict:
+    """Which record each tested factor stands for, in factor order within its kind: ``{'projection_gcp',
+    'projection_tie'}`` -> positions in ``layout.obs_rows``; ``'attitude'``, ``'gnss'`` -> image rows (the
+    exposures' reference images); ``'gcp_prior'`` -> (point index j, row of ``block.points``)."""
+    out = {"projection_gcp": [], "projection_tie": []}
+    for _, kind, sel in _projection_parts(block, layout):
+        out[kind].append(np.flatnonzero(sel))
+    out = {k: np.concatenate(v) if v else np.zeros(0, dtype=np.int64) for k, v in out.items()}
+    ref = np.flatnonzero(layout.is_reference)
+    out["attitude"] = ref
+    out["gnss"] = ref
+    j = np.flatnonzero(layout.gcp_row >= 0)
+    out["gcp_prior"] = np.column_stack([j, layout.gcp_row[j]]).astype(np.int64)
+    return out
+
+
 def projection_graphs(block, layout) -> dict:
     """Projection factors (C++) of the GCP and of the tie observations -> ``{'projection_gcp': graph,
     'projection_tie': graph}``."""
@@ -139,26 +166,20 @@ def projection_graphs(block, layout) -> dict:
     pts = layout.obs_point
     uv = obs.uv_px[rows]
     sig = obs.sigma_px[rows]
-    cam_of_obs = block.images.camera[img]
-    gcp = layout.is_gcp[pts]
     cals = [cal3ds2_from_camera(camera) for camera in block.config.cameras]
     cam_of_image = block.images.camera
     out = {"projection_gcp": gtsam.NonlinearFactorGraph(), "projection_tie": gtsam.NonlinearFactorGraph()}
-    for c in layout.cameras:
+    for c, kind, sel in _projection_parts(block, layout):
         camera = block.config.cameras[c]
-        for kind, mask in (("projection_gcp", gcp), ("projection_tie", ~gcp)):
-            sel = mask & (cam_of_obs == c)
-            if not sel.any():
-                continue
-            kw = dict(robust=layout.robust, robust_threshold_px=layout.robust_threshold_px if layout.robust else None,
-                      self_calibration=layout.self_calibration)
-            if uses_ideal_pixels(camera):
-                undistort = camera.calibration_for_graph()[1]
-                g = projection_factors(img[sel], pts[sel], undistort(uv[sel]), None, cals, cam_of_image,
-                                       cov_px2=undistort.cov_ideal_px2(uv[sel], sig[sel]), **kw)
-            else:
-                g = projection_factors(img[sel], pts[sel], uv[sel], sig[sel], cals, cam_of_image, **kw)
-            out[kind].push_back(g)
+        kw = dict(robust=layout.robust, robust_threshold_px=layout.robust_threshold_px if layout.robust else None,
+                  self_calibration=layout.self_calibration)
+        if uses_ideal_pixels(camera):
+            undistort = camera.calibration_for_graph()[1]
+            g = projection_factors(img[sel], pts[sel], undistort(uv[sel]), None, cals, cam_of_image,
+                                   cov_px2=undistort.cov_ideal_px2(uv[sel], sig[sel]), **kw)
+        else:
+            g = projection_factors(img[sel], pts[sel], uv[sel], sig[sel], cals, cam_of_image, **kw)
+        out[kind].push_back(g)
     return out
 
 

@@ -4,7 +4,8 @@ The solver (:mod:`iso.adjust.solve`) eliminates the *shared* variables last (:fu
 arm, intrinsics, strip biases, GNSS shifts), so they make up the root clique of the Bayes tree and their joint
 covariance is the inverse of the root conditional's information, ``(R^T R)^-1`` (:func:`joint_covariance`): a
 matrix of a few dozen rows, without eliminating anything again. Everything else (random-walk bias knots, poses)
-comes from a top-down covariance recovery over the same Bayes tree (:func:`recover_covariances`).
+comes from a top-down covariance recovery over the same Bayes tree (:func:`recover_covariances`), and so does the
+joint covariance of the keys of any factor (:func:`recover_joint`, for the redundancy numbers).
 
 Units at the boundary: the boresight in the paper's angles (deg², via the exact Jacobian of the angles at the
 estimate), the lever arm in m², biases in deg² (body axes), GNSS shifts in m². Poses: rotation as a right
@@ -143,46 +144,90 @@ def _clique_id(clique) -> int:
 def recover_covariances(bayes_tree, values, wanted, extra=()) -> tuple[dict, dict]:
     """Marginal covariances of the ``wanted`` keys and their cross-covariances with the ``extra`` keys, by
     top-down covariance recovery over the Bayes tree -> ``(cov, cross)``, ``cov[k]`` (d, d) and ``cross[k]``
-    (d, e) (columns in the order of ``extra``).
+    (d, e) (columns in the order of ``extra``); :func:`recover_joint` with one key per group."""
+    wanted = list(dict.fromkeys(int(k) for k in wanted))
+    blocks = recover_joint(bayes_tree, values, [(k,) for k in wanted], extra)
+    dims = _Dims(values)
+    cov_out, cross_out = {}, {}
+    for k, block in zip(wanted, blocks):
+        d = dims([k])[0]
+        cov_out[k] = block[:d, :d].copy()
+        cross_out[k] = block[:d, d:].copy()
+    return cov_out, cross_out
+
+
+def recover_joint(bayes_tree, values, groups, extra=()) -> list:
+    """The joint covariance of each group of keys together with the ``extra`` keys, by top-down covariance
+    recovery over the Bayes tree -> one (d_g + e, d_g + e) matrix per group, rows in the order of the group's keys
+    and then of ``extra``.
 
     A clique's conditional is ``R x_F + S x_S = d`` with unit noise, so ``x_F = A x_S + R^-1 w`` with ``A = -R^-1 S``:
     ``cov_FF = R^-1 R^-T + A cov_SS A^T``, ``cov_F. = A cov_S.``. Starting at the root and going down only through
-    the cliques on the paths to the wanted keys, each clique's covariance comes from its parent's (the separator
-    lies in the parent's frontals and separator). Only the rows of the frontal keys that are wanted or lie in the
-    separator of a clique further down are formed (``F_n``), over ``F_n + S + extra``: a clique on the way costs
-    about ``|F_n| (|F| + |S|) |S|``, not ``|F|^2 |S|``, and GTSAM's shortcut eliminations are not used at all (~0.2 s
-    per pose at 250 images). The ``extra`` keys (e.g. the shared ones) are carried along for the
-    cross-covariances; they must lie in the root clique.
+    the cliques on the paths to the groups, each clique's covariance comes from its parent's (the separator lies in
+    the parent's frontals and separator). A group is read where its deepest key is frontal: the keys of any factor
+    lie in that clique's frontals and separator, so the joint covariance of every factor's keys is found there (the
+    selected inverse a redundancy number needs), without a dense inverse. Only the rows of the frontal keys that are
+    in a group, in the separator of a clique further down, or extra are formed: a clique on the way costs about
+    ``|F_n| (|F| + |S|) |S|``. The ``extra`` keys (e.g. the shared ones) are carried along; they must lie in the root
+    clique. A group whose keys do not share a clique path is a NumericalError.
     """
-    wanted = {int(k) for k in wanted}
+    groups = [tuple(int(k) for k in g) for g in groups]
     extra = [int(k) for k in extra]
+    extra_set = set(extra)
     dims = _Dims(values)
     needed: dict[int, object] = {}
-    for key in wanted:
-        clique = bayes_tree[key]
+    depth: dict[int, int] = {}
+
+    def climb(clique) -> int:
+        path = []
         while True:
             cid = _clique_id(clique)
-            if cid in needed:
+            if cid in depth:
                 break
-            needed[cid] = clique
+            path.append((cid, clique))
             if clique.isRoot():
+                depth[cid] = 0
+                needed[cid] = clique
+                path.pop()
                 break
             clique = clique.parent()
-    # frontal keys each needed clique must hand down: wanted ones and those in a needed child's separator
+        base = depth[_clique_id(clique)]
+        for n, (cid, c) in enumerate(reversed(path), start=1):
+            depth[cid] = base + n
+            needed[cid] = c
+        return _clique_id(path[0][1]) if path else _clique_id(clique)
+
+    target_of_key: dict[int, int] = {}
+    for g in groups:
+        for key in g:
+            if key not in target_of_key:
+                target_of_key[key] = climb(bayes_tree[key])
+    targets: dict[int, list] = {}
+    for n, g in enumerate(groups):
+        if g:
+            cid = max((target_of_key[k] for k in g), key=lambda c: depth[c])
+            targets.setdefault(cid, []).append(n)
     split = {cid: _frontal_split(c.conditional(), dims) for cid, c in needed.items()}
     handed: dict[int, set] = {cid: set() for cid in needed}
+    in_group: dict[int, set] = {cid: set() for cid in needed}
+    for cid, members in targets.items():
+        for n in members:
+            in_group[cid].update(groups[n])
     for cid, clique in needed.items():
         if not clique.isRoot():
-            pid = _clique_id(clique.parent())
-            handed[pid].update(split[cid][1])
-    cov_out, cross_out = {}, {}
+            handed[_clique_id(clique.parent())].update(split[cid][1])
+    out: list = [None] * len(groups)
+    e_dim = sum(dims(extra))
+    for n, g in enumerate(groups):
+        if not g:
+            out[n] = np.zeros((e_dim, e_dim))
     stack = [(root, None, None) for root in bayes_tree.roots() if _clique_id(root) in needed]
     while stack:
         clique, parent_keys, parent_cov = stack.pop()
         cid = _clique_id(clique)
         cond = clique.conditional()
         frontal, sep = split[cid]
-        keep = [k for k in frontal if k in wanted or k in handed[cid] or k in extra]
+        keep = [k for k in frontal if k in in_group[cid] or k in handed[cid] or k in extra_set]
         R = np.asarray(cond.R(), dtype=float)
         S = np.asarray(cond.S(), dtype=float) if sep else np.zeros((R.shape[0], 0))
         model = cond.get_model()
@@ -212,16 +257,21 @@ def recover_covariances(bayes_tree, values, wanted, extra=()) -> tuple[dict, dic
             keys = keep + rest
             cov = np.block([[cov_FF, cov_Fr], [cov_Fr.T, cov_rr]])
         at = dims.offsets(keys)
-        e_idx = dims.index(extra, at)
-        for k, d in zip(keep, dims(keep)):
-            if k in wanted:
-                cov_out[k] = cov[at[k]:at[k] + d, at[k]:at[k] + d].copy()
-                cross_out[k] = cov[at[k]:at[k] + d, e_idx].copy()
+        mine = targets.get(cid, ())
+        if mine:
+            e_idx = dims.index(extra, at)
+            for n in mine:
+                missing = [describe_key(k) for k in groups[n] if k not in at]
+                if missing:
+                    raise NumericalError(f"{', '.join(missing)} not found with {describe_key(groups[n][0])} in the "
+                                         "Bayes tree of the adjustment")
+                idx = np.concatenate([dims.index(list(groups[n]), at), e_idx])
+                out[n] = cov[idx][:, idx]
         for i in range(clique.nrChildren()):
             child = clique[i]
             if _clique_id(child) in needed:
                 stack.append((child, at, cov))
-    return cov_out, cross_out
+    return out
 
 
 def pose_covariance_photo(cov_tangent: np.ndarray, R_k2l: np.ndarray) -> np.ndarray:

@@ -46,6 +46,8 @@ class AdjustOptions:
       distortion, skew and fy = fx are held by tight priors.
     * ``robust``: None, 'huber' or 'cauchy' on the projection factors, threshold ``robust_threshold_px``.
     * ``pose_sigmas``: also compute each image's pose covariance (costs a full marginal computation).
+    * ``measurement_tests``: Baarda's test, redundancy numbers and reliability of every measurement
+      (:mod:`iso.adjust.reliability`; least squares only, costs a covariance recovery over the whole Bayes tree).
     * ``a_posteriori``: scale every covariance of the result by sigma0^2 (the a-posteriori covariances). Right when
       all the declared sigmas are off by one common factor; by default the covariances follow the declared sigmas
       and sigma0 is reported beside them.
@@ -73,6 +75,7 @@ class AdjustOptions:
     robust: str | None = None
     robust_threshold_px: float = 2.0
     pose_sigmas: bool = False
+    measurement_tests: bool = False
     a_posteriori: bool = False
     max_iterations: int = 50
     rel_tol: float = 1e-9

@@ -298,6 +298,14 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         chi2 = 2.0 * float(graph.error(solution.values))
     warnings = _gnss_warnings(block, layout, arrays, start) + _prior_warnings(block, layout, state, start)
     clock.lap("residuals")
+    tests = None
+    if options.measurement_tests:
+        from iso.adjust.reliability import measurement_tests
+
+        B0 = state.boresight[c0] if boresight0 is not None else None
+        tests = measurement_tests(block, layout, graph, spans, solution.values, solution.bayes_tree,
+                                  solution.linearization_point, keys, B0)
+        clock.lap("tests")
     clock.timing["total"] = time.perf_counter() - clock.t0
     shifts = None
     if layout.n_shift:
@@ -314,7 +322,8 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         sigma0=float(np.sqrt(chi2 / dof)), chi2=chi2, dof=dof, residuals=stats, residual_arrays=arrays,
         correlations=(tuple(labels), correlation(cov)), trace=solution.trace, converged=solution.trace.converged,
         timing_s=clock.timing, excluded=layout.excluded, n_observations=len(layout.obs_rows), pose_cov=pose_cov,
-        options=options, extra=extra, warnings=tuple(warnings), start=None if start is None else start.as_dict())
+        options=options, extra=extra, warnings=tuple(warnings), start=None if start is None else start.as_dict(),
+        measurement_tests=tests)
     if not options.quiet:
         for w in warnings:
             print(f"iso adjust: warning: {w}", file=sys.stderr)

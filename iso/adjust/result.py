@@ -169,6 +169,8 @@ class AdjustmentResult:
     warnings: tuple = ()
     #: The data start (:class:`iso.adjust.start.DataStart` summary as a dict), or None with ``start='prior'``.
     start: dict | None = None
+    #: Baarda's tests of the measurements (:class:`iso.adjust.reliability.MeasurementTests`) when asked for.
+    measurement_tests: object = None
 
     @property
     def n_images(self) -> int:

@@ -8,7 +8,7 @@ import pytest
 from iso.adjust.graph import build_graph
 from iso.adjust.init import initial_state
 from iso.adjust.layout import make_layout
-from iso.adjust.marginals import (correlation, joint_covariance, pose_covariance_photo,
+from iso.adjust.marginals import (correlation, joint_covariance, pose_covariance_photo, recover_joint,
                                   recover_covariances, shared_keys)
 from iso.adjust.options import AdjustOptions
 from iso.adjust.solve import solve
@@ -123,3 +123,27 @@ def test_marginal_from_the_previous_factorisation_is_the_estimates_to_first_orde
     ours = joint_covariance(sol.bayes_tree, sol.values, keys)
     ref = _marginals_joint(graph, sol.values, keys)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=max(bound, SAME_COV_REL) * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("bias", ["strip", "random-walk"])
+def test_joint_covariance_of_every_factors_keys_equals_gtsam_marginals(bias):
+    """recover_joint: the joint covariance of the keys of each factor (pose and point of a projection, pose and bias
+    knot of an attitude factor...) with the shared keys, as GTSAM's joint marginals give it."""
+    graph, sol, keys, layout = _solved(bias)
+    values = sol.linearization_point
+    shared = set(keys)
+    groups = []
+    for i in range(graph.size()):
+        own = tuple(int(k) for k in graph.at(i).keys() if int(k) not in shared)
+        if own and own not in groups:
+            groups.append(own)
+    rng = np.random.default_rng(0)
+    pick = [groups[n] for n in sorted(rng.choice(len(groups), size=25, replace=False))]
+    ours = recover_joint(sol.bayes_tree, values, pick, keys)
+    marginals = gtsam.Marginals(graph, values)
+    for g, block in zip(pick, ours):
+        q = list(g) + list(keys)
+        joint = marginals.jointMarginalCovariance(q)
+        ref = np.block([[joint.at(a, b) for b in q] for a in q])
+        np.testing.assert_allclose(block, ref, rtol=0, atol=SAME_COV_REL * np.abs(ref).max())
+    assert any(len(g) == 2 for g in pick)  # pose and point together, not only single keys
