@@ -92,6 +92,7 @@ def summary_text(block, result, *, status: str | None = None) -> str:
         lines.append(f"  note: {diagnosis}")
     for w in getattr(result, "warnings", ()) or ():
         lines.append(f"  warning: {w}")
+    lines += checks_text(result)
     for m in result.mounts:
         b, s = m.boresight_deg, m.sigma_boresight_deg
         state = "estimated" if m.boresight_estimated else "fixed"
@@ -194,8 +195,116 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     else:
         for m in result.mounts:
             paths.append(write_calibration(out / f"calibration_{m.camera}.json", calibration(m.camera)))
+    paths += write_checks(out, block, result)
     if summary:
         path = out / "summary.txt"
         path.write_text(summary_text(block, result, status=status) + "\n", encoding="utf-8")
         paths.append(path)
     return paths
+
+
+#: The columns of flagged.csv (FORMAT.md "Results"): every measurement data snooping removed and every GNSS/INS
+#: record the test rejects (kept), with the test that removed it.
+FLAGGED_COLUMNS = ("round", "action", "kind", "image", "point", "observation_row", "statistic", "dof", "p_value",
+                   "w", "residual_1", "residual_2", "residual_3", "unit", "redundancy", "mdb")
+_UNIT = {"projection_gcp": "px", "projection_tie": "px", "gnss": "m", "attitude": "deg", "gcp_prior": "m"}
+
+
+def _fmt(v: float) -> str:
+    return "" if v is None or not np.isfinite(v) else f"{v:.6g}"
+
+
+def flagged_rows(result) -> list:
+    """The rows of flagged.csv, as text, for ``result`` (empty without snooping)."""
+    snooped = getattr(result, "snooping", None)
+    if snooped is None:
+        return []
+    rows = []
+    items = [(r, "removed" if r.kind.startswith("projection") else "made check point") for r in snooped.removed]
+    items += [(r, "kept (a GNSS/INS record is never removed)") for r in snooped.flagged_records]
+    for r, action in items:
+        res = list(r.residual) + [float("nan")] * (3 - len(r.residual))
+        obs_row = str(r.row + 2) if r.kind.startswith("projection") else ""  # line in observations.csv (header 1)
+        rows.append([str(r.round), action, r.kind, r.image, r.point, obs_row, _fmt(r.statistic), str(r.rank),
+                     _fmt(r.p_value), _fmt(r.w), *(_fmt(v) for v in res), _UNIT[r.kind], _fmt(r.redundancy),
+                     _fmt(r.mdb)])
+    return rows
+
+
+def reliability_rows(block, result) -> list:
+    """Per image: image id, tested image measurements, their mean redundancy number, the largest minimal
+    detectable blunder (px) and the largest boresight change such a blunder would cause (arcsec)."""
+    t = getattr(result, "measurement_tests", None)
+    if t is None:
+        return []
+    n = len(block.images.ids)
+    per = t.per_image(n)
+    proj = np.char.startswith(t.kind.astype(str), "projection")
+    count = np.bincount(t.image[proj], minlength=n)
+    red = np.bincount(t.image[proj], weights=np.nanmean(t.redundancy[proj][:, :2], axis=1), minlength=n)
+    out = []
+    for i in range(n):
+        if count[i] == 0:
+            continue
+        out.append([str(block.images.ids[i]), str(int(count[i])), _fmt(red[i] / count[i]), _fmt(per["mdb_px"][i]),
+                    _fmt(per["boresight_effect_deg"][i] * 3600.0)])
+    return out
+
+
+def write_checks(out_dir, block, result) -> list:
+    """flagged.csv (with data snooping) and reliability.csv (with the measurement tests) into ``out_dir``."""
+    from pathlib import Path
+
+    from iso.project.csvtable import write_csv
+
+    out = Path(out_dir)
+    paths = []
+    if getattr(result, "snooping", None) is not None:
+        rows = flagged_rows(result)
+        columns = [list(c) for c in zip(*rows)] if rows else [[] for _ in FLAGGED_COLUMNS]
+        write_csv(out / "flagged.csv", FLAGGED_COLUMNS, columns, comments=[
+            "measurements data snooping removed (Baarda's test, alpha "
+            f"{result.measurement_tests.alpha:g}), and GNSS/INS records it rejects (kept); observation_row is the "
+            "line of observations.csv"])
+        paths.append(out / "flagged.csv")
+    rows = reliability_rows(block, result)
+    if rows:
+        header = ("image", "measurements", "mean_redundancy", "mdb_px", "boresight_effect_arcsec")
+        write_csv(out / "reliability.csv", header, [list(c) for c in zip(*rows)], comments=[
+            "per image: the largest minimal detectable blunder of its image measurements (alpha "
+            f"{result.measurement_tests.alpha:g}, power {1 - result.measurement_tests.beta:g}) and what a blunder "
+            "of that size would move the boresight by"])
+        paths.append(out / "reliability.csv")
+    return paths
+
+
+def checks_text(result) -> list:
+    """Summary lines of data snooping and the variance components."""
+    lines = []
+    snooped = getattr(result, "snooping", None)
+    if snooped is not None:
+        image = [r for r in snooped.removed if r.kind.startswith("projection")]
+        gcps = [r.point for r in snooped.removed if r.kind == "gcp_prior"]
+        lines.append(f"  data snooping: {len(image)} image measurements removed in {snooped.rounds} rounds "
+                     f"(Baarda's test, alpha {result.measurement_tests.alpha:g}; flagged.csv lists each)"
+                     + (f"; GCPs made check points: {', '.join(gcps)}" if gcps else "")
+                     + ("" if snooped.clean else "; NOT clean: measurements still rejected"))
+        if snooped.flagged_records:
+            lines.append(f"  data snooping: {len(snooped.flagged_records)} GNSS/INS records rejected by the test "
+                         "(kept; see flagged.csv)")
+    t = getattr(result, "measurement_tests", None)
+    if t is not None:
+        proj = np.char.startswith(t.kind.astype(str), "projection")
+        unc = int((~t.controlled[proj]).sum())
+        eff = t.boresight_effect_deg[proj]
+        worst = float(np.nanmax(eff)) * 3600.0 if np.isfinite(eff).any() else float("nan")
+        lines.append(f"  reliability: {int(proj.sum())} image measurements tested, {unc} not checked by any other; "
+                     f"largest undetectable blunder moves the boresight by up to {worst:.2f} arcsec "
+                     "(reliability.csv per image)")
+    variance = getattr(result, "variance", None)
+    if variance is not None:
+        how = ("estimated and applied" if variance.applied else
+               "estimated in one round from the declared sigmas, not applied (--estimate-sigmas applies them)")
+        lines.append(f"  variance components ({how}):")
+        lines += ["    " + line for line in variance.table().splitlines()]
+    return lines

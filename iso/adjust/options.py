@@ -15,6 +15,8 @@ from iso.errors import InputError
 LEVER_ARM_MODES = ("auto", "estimate", "fixed")
 ATTITUDE_NOISE_MODELS = ("axes", "euler")
 ROBUST_KERNELS = ("huber", "cauchy")
+#: How variance components are used: not at all, reported beside the declared sigmas, or applied.
+SIGMA_ESTIMATION = (None, "report", "apply")
 START_MODES = ("data", "prior")
 GNSS_SHIFT_MODES = ("block", "strip")
 #: Prior σ of the GNSS shifts when not given: a strip shift (m), a block offset (m, "unknown": a non-RTK datum or
@@ -48,6 +50,11 @@ class AdjustOptions:
     * ``pose_sigmas``: also compute each image's pose covariance (costs a full marginal computation).
     * ``measurement_tests``: Baarda's test, redundancy numbers and reliability of every measurement
       (:mod:`iso.adjust.reliability`; least squares only, costs a covariance recovery over the whole Bayes tree).
+    * ``snoop``: data snooping (:func:`iso.adjust.reliability.snoop`): adjust, test, remove the rejected image
+      measurements by its rule, adjust again until none is rejected; every removal is listed in the result.
+    * ``estimate_sigmas``: None; 'report' (one round of variance components from the final adjustment, shown
+      beside the declared sigmas; free with ``snoop`` or ``measurement_tests``); 'apply' (iterated, and the result
+      uses the estimated sigmas: :mod:`iso.adjust.variance`).
     * ``a_posteriori``: scale every covariance of the result by sigma0^2 (the a-posteriori covariances). Right when
       all the declared sigmas are off by one common factor; by default the covariances follow the declared sigmas
       and sigma0 is reported beside them.
@@ -76,6 +83,8 @@ class AdjustOptions:
     robust_threshold_px: float = 2.0
     pose_sigmas: bool = False
     measurement_tests: bool = False
+    snoop: bool = False
+    estimate_sigmas: str | None = None
     a_posteriori: bool = False
     max_iterations: int = 50
     rel_tol: float = 1e-9
@@ -92,6 +101,13 @@ class AdjustOptions:
         if self.attitude_noise not in ATTITUDE_NOISE_MODELS:
             raise InputError(f"attitude_noise must be one of {ATTITUDE_NOISE_MODELS}, got {self.attitude_noise!r}",
                              column="attitude_noise")
+        if self.estimate_sigmas not in SIGMA_ESTIMATION:
+            raise InputError(f"estimate_sigmas must be one of {SIGMA_ESTIMATION}, got {self.estimate_sigmas!r}",
+                             column="estimate_sigmas")
+        if (self.snoop or self.estimate_sigmas) and self.robust is not None:
+            raise InputError("data snooping and variance components are least-squares methods: they cannot be "
+                             f"combined with a robust kernel ({self.robust!r}); drop --robust (snooping removes the "
+                             "blunders a kernel would down-weight)", column="robust")
         if self.start not in START_MODES:
             raise InputError(f"start must be one of {START_MODES}, got {self.start!r}", column="start")
         if self.robust is not None and self.robust not in ROBUST_KERNELS:

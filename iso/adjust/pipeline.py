@@ -330,6 +330,66 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     return result.scaled_by_sigma0() if options.a_posteriori else result
 
 
+def adjust_checked(block, calibration=None, options: AdjustOptions | None = None) -> AdjustmentResult:
+    """:func:`adjust_block` with what ``options`` asks beyond one adjustment: data snooping (``snoop``), variance
+    components (``estimate_sigmas``). The result says what was removed (``result.snooping``) and the variance
+    components (``result.variance``); its residual rows and test records are rows of ``block`` (the input)."""
+    from dataclasses import replace as _replace
+
+    options = options or AdjustOptions()
+    if not options.snoop and not options.estimate_sigmas:
+        return adjust_block(block, calibration, options)
+    from iso.adjust.reliability import snoop as _snoop
+    from iso.adjust.variance import estimate_sigmas, one_round
+
+    say = None if options.quiet else (lambda text: print(f"iso adjust: {text}", file=sys.stderr, flush=True))
+    tested = _replace(options, measurement_tests=True, snoop=False, estimate_sigmas=None)
+    snooped = None
+    if options.snoop:
+        snooped = _snoop(block, calibration, tested, progress=say)
+        result, current, rows = snooped.result, snooped.block, snooped.original_rows
+    else:
+        result, current, rows = adjust_block(block, calibration, tested), block, np.arange(len(block.observations))
+    variance = None
+    if options.estimate_sigmas == "apply":
+        variance = estimate_sigmas(current, calibration, _replace(tested, a_posteriori=False), progress=say)
+        result, current = variance.result, variance.block
+        if options.snoop:  # with the real sigmas, the test may see what it could not (or no longer see)
+            again = _snoop(current, calibration, _replace(tested, a_posteriori=False), progress=say)
+            rows = rows[again.original_rows]
+            snooped = _replace(snooped, removed=snooped.removed + tuple(
+                _replace(r, round=r.round + snooped.rounds, row=int(snooped.original_rows[r.row]))
+                for r in again.removed if r.kind.startswith("projection")) + tuple(
+                r for r in again.removed if not r.kind.startswith("projection")),
+                rounds=snooped.rounds + again.rounds, clean=again.clean, block=again.block,
+                flagged_records=again.flagged_records, original_rows=rows)
+            result = again.result
+        if options.a_posteriori:
+            result = result.scaled_by_sigma0()
+    elif options.estimate_sigmas == "report":
+        variance = one_round(current, result.measurement_tests)
+    tests = result.measurement_tests
+    if tests is not None:
+        record = tests.record.copy()
+        proj = np.char.startswith(tests.kind.astype(str), "projection")
+        record[proj] = rows[record[proj]]
+        tests = _replace(tests, record=record)
+    arrays = dict(result.residual_arrays)
+    arrays["projection_obs_rows"] = rows[np.asarray(arrays["projection_obs_rows"])]
+    warnings = list(result.warnings)
+    if snooped is not None and snooped.stopped:
+        warnings.append(snooped.stopped)
+    elif snooped is not None and not snooped.clean:
+        warnings.append(f"data snooping stopped after {snooped.rounds} rounds with image measurements still "
+                        "rejected: the block may hold more blunders than the test can take one round at a time")
+    if variance is not None and not variance.converged and variance.applied:
+        warnings.append(f"the variance components did not settle in {variance.iterations} iterations; the "
+                        "estimated sigmas are those of the last one")
+    return _replace(result, measurement_tests=tests, residual_arrays=arrays, warnings=tuple(warnings),
+                    snooping=None if snooped is None else _replace(snooped, result=None),
+                    variance=None if variance is None else _replace(variance, result=None))
+
+
 def calibrate_iso(block, options: AdjustOptions | None = None) -> AdjustmentResult:
     """One-step boresight (and lever-arm) calibration of ``block`` by the ISO adjustment.
 
@@ -340,4 +400,4 @@ def calibrate_iso(block, options: AdjustOptions | None = None) -> AdjustmentResu
     if all(mount_of(block.config, c).boresight_sigma_deg <= 0 for c in cams):
         raise InputError("a boresight calibration needs mount.boresight_sigma_deg > 0 (the boresight is the "
                          "unknown)", column="mount.boresight_sigma_deg")
-    return adjust_block(block, None, options)
+    return adjust_checked(block, None, options)

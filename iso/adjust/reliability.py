@@ -24,9 +24,12 @@ no direction is *uncontrolled*, reported and never tested.
 rule of a round: an image measurement goes when it is rejected and its test is the most significant (smallest
 p-value) of the rejected ones both of its image and of its ground point (a blunder inflates the residuals of the
 measurements that share its image or its point; those stay and are tested again). A GCP whose surveyed coordinate
-is rejected, and is the most significant of the round, becomes a check point. GNSS and INS records are tested and
-reported, never removed (a record is the flight, not a measurement to drop). The tested measurements are the image measurements (2 components, pixels), the
-GNSS positions (3, m), the INS attitudes (3, rad) and the surveyed GCP coordinates (3, m).
+is rejected while none of its image measurements is, and is the most significant of the round, becomes a check
+point. GNSS and INS records are tested and
+reported, never removed (a record is the flight, not a measurement to drop).
+
+The tested measurements are the image measurements (2 components, pixels), the GNSS positions (3, m), the INS
+attitudes (3, deg) and the surveyed GCP coordinates (3, m).
 """
 
 from __future__ import annotations
@@ -58,6 +61,8 @@ TESTED = {"projection_gcp": ("px", 2), "projection_tie": ("px", 2), "gnss": ("m"
 def chi2_sf(x, dof: int):
     """P(chi2_dof > x) for integer ``dof`` >= 1, closed form (x scalar or array)."""
     x = np.maximum(np.asarray(x, dtype=float), 0.0)
+    if x.size == 0:
+        return x.copy()
     h = x / 2.0
     if dof % 2 == 0:
         term, total = np.ones_like(h), np.ones_like(h)
@@ -350,6 +355,9 @@ def measurement_tests(block, layout, graph, spans, values, bayes_tree, lineariza
 # ------------------------------------------------------------------------------------------ data snooping
 #: Most rounds of data snooping; a flight that needs more is reported as not snooped clean.
 MAX_ROUNDS = 30
+#: Data snooping stops once it has removed this fraction of the image measurements: blunders are a few; when the
+#: test rejects many more, the declared sigmas are wrong (sigma0), and removing would only thin the block.
+MAX_REMOVED_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -387,6 +395,8 @@ class SnoopResult:
     clean: bool
     block: object
     flagged_records: tuple
+    original_rows: np.ndarray
+    stopped: str | None = None
 
 
 def _without(block, drop_rows: np.ndarray, demote_points: list):
@@ -437,6 +447,7 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
                          column="robust")
     original_rows = np.arange(len(block.observations))
     removed: list[Removed] = []
+    stopped = None
     current = block
     result = None
     clean = False
@@ -455,6 +466,9 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         go = (_most_significant(score, np.where(proj, t.image, -1), image_measure)
               & _most_significant(score, np.where(proj, t.point, ""), image_measure))
         demote = []
+        # a GCP's coordinate goes only when none of its image measurements is rejected (else they are the suspects)
+        suspect_points = set(t.point[image_measure].tolist())
+        gcp_coord &= ~np.isin(t.point, np.array(sorted(suspect_points), dtype=object))
         if gcp_coord.any():
             worst = int(np.flatnonzero(gcp_coord)[np.argmax(score[gcp_coord])])
             if not image_measure.any() or score[worst] >= score[image_measure].max():
@@ -462,6 +476,15 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
                 go[:] = False
                 removed.append(_removed(rounds, t, worst, current, None))
         rows = t.record[go]
+        n_image_removed = sum(r.kind.startswith("projection") for r in removed) + len(rows)
+        if n_image_removed > MAX_REMOVED_FRACTION * len(block.observations):
+            stopped = (f"data snooping stopped in round {rounds}: it would remove {n_image_removed} of the "
+                       f"{len(block.observations)} image measurements (more than {MAX_REMOVED_FRACTION:.0%}), with "
+                       f"sigma0 {result.sigma0:.2f}: rather than a few blunders, the declared sigmas do not fit the "
+                       "residuals (see the variance components); nothing more is removed")
+            if progress:
+                progress(stopped)
+            break
         for n in np.flatnonzero(go).tolist():
             removed.append(_removed(rounds, t, n, current, int(original_rows[t.record[n]])))
         if progress:
@@ -474,7 +497,7 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
     flagged = tuple(_removed(rounds, t, n, current, int(t.record[n]))
                     for n in np.flatnonzero(t.rejected & np.isin(t.kind.astype(str), ["gnss", "attitude"])))
     return SnoopResult(result=result, removed=tuple(removed), rounds=rounds, clean=clean, block=current,
-                       flagged_records=flagged)
+                       flagged_records=flagged, original_rows=original_rows, stopped=stopped)
 
 
 def _removed(rnd: int, t: MeasurementTests, n: int, block, row) -> Removed:

@@ -169,8 +169,13 @@ class AdjustmentResult:
     warnings: tuple = ()
     #: The data start (:class:`iso.adjust.start.DataStart` summary as a dict), or None with ``start='prior'``.
     start: dict | None = None
-    #: Baarda's tests of the measurements (:class:`iso.adjust.reliability.MeasurementTests`) when asked for.
+    #: Baarda's tests of the measurements (:class:`iso.adjust.reliability.MeasurementTests`) when asked for; their
+    #: ``record`` of an image measurement is a row of the block given to the adjustment (before snooping).
     measurement_tests: object = None
+    #: Data snooping (:class:`iso.adjust.reliability.SnoopResult` without its result), or None.
+    snooping: object = None
+    #: Variance components (:class:`iso.adjust.variance.VarianceResult` without its result), or None.
+    variance: object = None
 
     @property
     def n_images(self) -> int:

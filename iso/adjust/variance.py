@@ -29,6 +29,8 @@ from iso.geometry.rotations import CAMERA_AXIS_OF_COLUMN, CONVENTION_COLUMNS
 
 #: Iteration stops when every group's factor s_g is within this of 1 (relative, on the sigma).
 CONVERGED_RELATIVE = 0.005
+#: ... or within this fraction of its own standard error (1 / sqrt(2 r)): a change the data cannot tell.
+SETTLED_FRACTION = 0.1
 #: Most iterations of the estimation.
 MAX_ITERATIONS = 12
 #: A group needs this much redundancy (sum of its redundancy numbers) for its sigma to be estimated: the relative
@@ -184,6 +186,28 @@ def _scaled(block, tests, factors: dict):
                    points=replace(pts, sigma_m=sigma_pts))
 
 
+def _components(block, tests, total: dict, rounds) -> tuple:
+    comps = []
+    for name, unit, n, red, s, declared in estimate_factors(block, tests):
+        f = total.get(name, 1.0) if np.isfinite(s) else float("nan")
+        last_red = next((r for nm, _, _, r, _, _ in rounds if nm == name), red)
+        comps.append(VarianceComponent(name=name, n=n, redundancy=last_red, factor=f,
+                                       sigma_of_factor=f / np.sqrt(2.0 * max(last_red, 1e-9)),
+                                       declared=declared, estimated=declared * f, unit=unit,
+                                       estimated_ok=bool(np.isfinite(s))))
+    return tuple(comps)
+
+
+def one_round(block, tests) -> VarianceResult:
+    """The variance components of one round, from an adjustment with the declared sigmas (``tests``: its
+    :class:`iso.adjust.reliability.MeasurementTests`): what the sigmas are estimated to be, not applied. A first-order
+    estimate (the iterated one, :func:`estimate_sigmas`, moves it by about the errors of the other groups' sigmas)."""
+    rounds = estimate_factors(block, tests)
+    total = {name: s for name, _, _, _, s, _ in rounds if np.isfinite(s)}
+    return VarianceResult(result=None, block=block, components=_components(block, tests, total, rounds),
+                          iterations=1, converged=False, applied=False)
+
+
 def estimate_sigmas(block, calibration=None, options=None, *, apply: bool = True, adjust=None,
                     max_iterations: int = MAX_ITERATIONS, progress=None) -> VarianceResult:
     """Iterated variance-component estimation (module docstring) -> :class:`VarianceResult`.
@@ -210,22 +234,17 @@ def estimate_sigmas(block, calibration=None, options=None, *, apply: bool = True
     for it in range(1, max_iterations + 1):
         rounds = estimate_factors(current, result.measurement_tests)
         step = {name: s for name, _, _, _, s, _ in rounds if np.isfinite(s)}
+        settled = {name: max(CONVERGED_RELATIVE, SETTLED_FRACTION / np.sqrt(2.0 * red))
+                   for name, _, _, red, s, _ in rounds if np.isfinite(s)}
         if progress:
             progress(f"variance components, iteration {it}: " + ", ".join(f"{k} {v:.3f}" for k, v in step.items()))
-        if all(abs(s - 1.0) < CONVERGED_RELATIVE for s in step.values()):
+        if all(abs(s - 1.0) < settled[k] for k, s in step.items()):
             converged = True
             break
         for k, s in step.items():
             total[k] = total.get(k, 1.0) * s
         current = _scaled(current, result.measurement_tests, step)
         result = adjust(current, calibration, options)
-    comps = []
-    for name, unit, n, red, s, declared in estimate_factors(block, first.measurement_tests):
-        f = total.get(name, 1.0) if np.isfinite(s) else float("nan")
-        last_red = next((r for nm, _, _, r, _, _ in rounds if nm == name), red)
-        comps.append(VarianceComponent(name=name, n=n, redundancy=last_red, factor=f,
-                                       sigma_of_factor=f / np.sqrt(2.0 * max(last_red, 1e-9)),
-                                       declared=declared, estimated=declared * f, unit=unit,
-                                       estimated_ok=bool(np.isfinite(s))))
+    comps = _components(block, first.measurement_tests, total, rounds)
     return VarianceResult(result=result if apply else first, block=current if apply else block,
-                          components=tuple(comps), iterations=it, converged=converged, applied=apply)
+                          components=comps, iterations=it, converged=converged, applied=apply)

@@ -1,7 +1,7 @@
 """``iso adjust PROJECT [--calibration FILE] [--bias MODEL] [--gnss-shift block|strip] [--quiet] --out DIR``: the
 integrated block adjustment.
 
-Reads the project, runs :func:`iso.adjust.adjust_block` (with a known calibration as prior if given) and writes
+Reads the project, runs :func:`iso.adjust.adjust_checked` (with a known calibration as prior if given) and writes
 eo.csv, calibration.json (one calibration_<camera>.json per camera of a rig) and summary.txt into DIR
 (:func:`iso.adjust.export.write_results`), and the report (report.json, .md, .html, figures/; for a rig one per
 camera in report_<camera>/); prints the summary. A sigma0 above :data:`iso.commands.results.MAX_SIGMA0` is refused
@@ -42,8 +42,8 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from iso.adjust import adjust_block
-    from iso.adjust.export import summary_text, write_results
+    from iso.adjust.pipeline import adjust_checked
+    from iso.adjust.export import summary_text, write_checks, write_results
     from iso.commands.results import (adjustment_reports, calibration_record, iso_misfit, mark_reports, refusal,
                                       status_line)
     from iso.project import load_project, read_calibration
@@ -52,7 +52,7 @@ def run(args) -> int:
     options = options_from_args(args)
     block = load_project(args.project)
     calibration = read_calibration(args.calibration) if args.calibration else None
-    result = adjust_block(block, calibration, options)
+    result = adjust_checked(block, calibration, options)
     print_warnings("iso adjust", result, options)
     out = Path(args.out)
     misfit = iso_misfit(result, f"the ISO adjustment of {block.config.name!r}")
@@ -62,6 +62,7 @@ def run(args) -> int:
     if refused:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.txt").write_text(summary_text(block, result, status=status) + "\n", encoding="utf-8")
+        write_checks(out, block, result)
     else:
         write_results(out, block, result, calibration_extra=calibration_record(misfits) or None, status=status)
     reports = mark_reports(adjustment_reports(block, result), misfits, refused)

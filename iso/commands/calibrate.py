@@ -188,11 +188,11 @@ def resection_reference(block, resections) -> tuple:
 # ---------------------------------------------------------------------------------------------- iso method
 def _iso_arguments(group) -> None:
     """The options of ``iso calibrate --method iso``: those of ``iso adjust``, prefixed ``--iso-``."""
-    add_adjust_options(group, prefix="iso-")
+    add_adjust_options(group, prefix="iso-", snoop_default=True)
 
 
 def _iso_options(args):
-    return options_from_args(args, prefix="iso_")
+    return options_from_args(args, prefix="iso_", snoop_default=True)
 
 
 def _iso_outputs(result, options) -> Outputs:

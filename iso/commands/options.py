@@ -9,6 +9,7 @@ from here, none from another command):
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -57,8 +58,9 @@ def gnss_and_start_from_args(args, prefix: str = "") -> dict:
             "start": get("start")}
 
 
-def add_adjust_options(parser, prefix: str = "") -> None:
-    """The options of the adjustment; ``prefix`` (e.g. 'iso-') for ``iso calibrate --method iso``."""
+def add_adjust_options(parser, prefix: str = "", snoop_default: bool = False) -> None:
+    """The options of the adjustment; ``prefix`` (e.g. 'iso-') for ``iso calibrate --method iso``;
+    ``snoop_default``: data snooping on unless ``--no-snoop`` (``iso calibrate``) or off unless ``--snoop``."""
     opt = _adder(parser, prefix)
     opt("bias", choices=BIAS_MODELS, default=None,
         help="attitude-bias model (default: the project's gnss_ins.attitude_bias)")
@@ -71,23 +73,39 @@ def add_adjust_options(parser, prefix: str = "") -> None:
     opt("robust", choices=ROBUST_KERNELS, default=None, help="robust kernel on image measurements (sigma0 is then "
         "that of the robust cost; the plain chi2 is reported beside it)")
     opt("robust-threshold-px", type=float, default=2.0, metavar="PX", help="robust kernel threshold (default 2)")
+    opt("snoop", action=argparse.BooleanOptionalAction, default=None,
+        help="data snooping: test every measurement (Baarda), remove the rejected image measurements one rule-bound "
+             "round at a time and adjust again until none is rejected; each removal is listed in flagged.csv and "
+             f"the report (default: {'on' if snoop_default else 'off'}; not with --robust)")
+    opt("estimate-sigmas", nargs="?", const="apply", choices=("report", "apply"), default=None,
+        metavar="report|apply",
+        help="variance components per group (image measurements per camera, GNSS and INS per axis, GCPs): "
+             "'report' shows the estimated sigmas beside the declared ones (default with data snooping), 'apply' "
+             "(or a bare --estimate-sigmas) iterates and uses them, so that the covariances are right when the "
+             "declared sigmas are wrong per group")
     opt("no-pose-sigmas", action="store_true", help="skip the per-image sigmas of eo.csv")
     opt("a-posteriori", action="store_true", help="scale every covariance by sigma0^2 (right when all the "
         "declared sigmas are off by one common factor; default: the declared sigmas)")
     opt("quiet", action="store_true", help="no progress on stderr")
 
 
-def options_from_args(args, prefix: str = ""):
+def options_from_args(args, prefix: str = "", snoop_default: bool = False):
     from iso.adjust.options import AdjustOptions
 
     def get(name):
         return getattr(args, f"{prefix}{name}")
 
+    snoop = get("snoop")
+    if snoop is None:  # the default: on for a calibration, unless a robust kernel was asked for instead
+        snoop = snoop_default and get("robust") is None
+    sigmas = get("estimate_sigmas") or ("report" if snoop else None)
+
     return AdjustOptions(bias=get("bias"), bias_knot_interval_s=get("knot_interval_s"),
                          **gnss_and_start_from_args(args, prefix), lever_arm=get("lever_arm"),
                          self_calibration=get("self_calibration"), robust=get("robust"),
                          robust_threshold_px=get("robust_threshold_px"), pose_sigmas=not get("no_pose_sigmas"),
-                         a_posteriori=get("a_posteriori"), quiet=get("quiet"))
+                         a_posteriori=get("a_posteriori"), quiet=get("quiet"), snoop=snoop,
+                         estimate_sigmas=sigmas)
 
 
 def print_warnings(command: str, result, options) -> None:

@@ -136,7 +136,9 @@ def adjustment_extras(name: str, result, block) -> tuple[dict | None, dict | Non
     where: dict[str, list] = {}
     r_px = arrays.get("projection_px")
     if r_px is not None:
-        rows = np.flatnonzero(np.isin(obs.point_id.astype(str), np.asarray(result.point_ids, dtype=str)))
+        rows = arrays.get("projection_obs_rows")  # the rows of observations.csv the residuals are of
+        rows = (np.flatnonzero(np.isin(obs.point_id.astype(str), np.asarray(result.point_ids, dtype=str)))
+                if rows is None else np.asarray(rows))
         if len(rows) == len(r_px):
             z = np.asarray(r_px) / obs.sigma_px[rows, None]
             is_gcp = np.asarray(arrays.get("projection_is_gcp", np.zeros(len(rows), dtype=bool)), dtype=bool)
