@@ -33,6 +33,10 @@ class MountPrior:
     source: str
 
 
+#: A GNSS position declared this uncertain (m, every axis) ties nothing: with no GCP the block has no datum.
+NO_GNSS_SIGMA_M = 1000.0
+
+
 @dataclass(frozen=True)
 class Layout:
     """Numbering and content of the graph (see the module docstring). Arrays are read-only by convention."""
@@ -249,6 +253,11 @@ def make_layout(block, options, calibration=None, drop_points=()) -> Layout:
         raise InputError("a block GNSS shift (gnss_shift 'block') needs GCPs measured in the images: only ground "
                          "control separates an offset of every GNSS position from the ground; measure GCPs, or "
                          "correct the positions and adjust without the shift", column="gnss_shift")
+    if not np.any(gcp_row >= 0) and np.all(np.asarray(block.images.sigma_position_m) >= NO_GNSS_SIGMA_M):
+        raise InputError(f"the flight has no datum: no GCP is measured in the images and no GNSS position is "
+                         f"declared better than {NO_GNSS_SIGMA_M:g} m (sigma_x/y/z_m), so nothing ties the block to "
+                         "the ground (its position, scale and orientation are free); measure GCPs or give the GNSS "
+                         "positions their real sigmas", file="images.csv", column="sigma_x_m")
     return Layout(
         n_images=len(block.images), cameras=cameras, strip_names=strip_names, strip_of_image=strip_of_image,
         bias_model=model, bias_of_image=bias_of_image, bias_times_s=bias_times, point_ids=ids, gcp_row=gcp_row,

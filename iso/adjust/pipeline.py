@@ -22,6 +22,7 @@ from iso.adjust.result import AdjustmentResult, BiasEstimate, GnssShiftEstimate,
 from iso.adjust.solve import solve
 from iso.adjust.start import data_start
 from iso.adjust.values import state_from_values, values_from_state
+from iso.adjust.weakness import weak_geometry
 from iso.errors import InputError
 from iso.adjust.keys import (bias_key, boresight_key, calibration_key, describe_key, gnss_drift_key, gnss_shift_key,
                       lever_arm_key, parse_key, pose_key)
@@ -297,6 +298,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         extra["chi2_gaussian"] = chi2
         chi2 = 2.0 * float(graph.error(solution.values))
     warnings = _gnss_warnings(block, layout, arrays, start) + _prior_warnings(block, layout, state, start)
+    warnings += weak_geometry(block, labels, correlation(cov), bias)
     clock.lap("residuals")
     tests = None
     if options.measurement_tests:
