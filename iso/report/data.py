@@ -217,7 +217,46 @@ def adjustment_summary(result) -> dict:
         "gnss_shift": shifts.as_dict() if shifts is not None else None,
         "start_mode": getattr(options, "start", None), "start": getattr(result, "start", None),
         "warnings": list(getattr(result, "warnings", ()) or ()),
+        "snooping": _snooping(result), "variance": _variance(result), "reliability": _reliability(result),
     })
+
+
+def _snooping(result) -> dict | None:
+    """Data snooping of an adjustment for the report: rounds, whether it ended clean, every removal."""
+    from iso.adjust.export import FLAGGED_COLUMNS, flagged_rows
+
+    snooped = getattr(result, "snooping", None)
+    if snooped is None:
+        return None
+    return {"rounds": snooped.rounds, "clean": bool(snooped.clean), "stopped": snooped.stopped,
+            "alpha": result.measurement_tests.alpha if result.measurement_tests is not None else None,
+            "columns": list(FLAGGED_COLUMNS), "rows": flagged_rows(result)}
+
+
+def _variance(result) -> dict | None:
+    v = getattr(result, "variance", None)
+    if v is None:
+        return None
+    return {"applied": bool(v.applied), "iterations": v.iterations, "converged": bool(v.converged),
+            "components": [{"group": c.name, "n": c.n, "redundancy": c.redundancy, "declared": c.declared,
+                            "estimated": c.estimated if c.estimated_ok else None, "unit": c.unit,
+                            "factor": c.factor if c.estimated_ok else None,
+                            "sigma_of_factor": c.sigma_of_factor if c.estimated_ok else None}
+                           for c in v.components]}
+
+
+def _reliability(result) -> dict | None:
+    t = getattr(result, "measurement_tests", None)
+    if t is None:
+        return None
+    proj = np.char.startswith(t.kind.astype(str), "projection")
+    eff = t.boresight_effect_deg[proj]
+    mdb = t.mdb[proj]
+    return {"tested": int(proj.sum()), "uncontrolled": int((~t.controlled[proj]).sum()),
+            "mean_redundancy": float(np.nanmean(t.redundancy[proj][:, :2])),
+            "median_mdb_px": float(np.nanmedian(mdb)) if np.isfinite(mdb).any() else None,
+            "max_mdb_px": float(np.nanmax(mdb)) if np.isfinite(mdb).any() else None,
+            "max_boresight_effect_arcsec": float(np.nanmax(eff)) * 3600.0 if np.isfinite(eff).any() else None}
 
 
 def mark_misfit(data: dict, status: str, items, advice: str) -> dict:

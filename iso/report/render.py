@@ -20,6 +20,7 @@ SECTIONS = (("summary", "Summary"), ("warnings", "Warnings"), ("boresight", "Bor
             ("start", "Starting values from the data"), ("check-points", "Check points"),
             ("attitude", "Attitude per image"), ("error-map", "Check-point error map"),
             ("bias", "Attitude bias over time"), ("residuals", "Residuals per factor type"),
+            ("snooping", "Data snooping and reliability"), ("variance", "Variance components"),
             ("flagged", "Flagged observations"), ("notes", "Notes"))
 #: Which figures go in which section.
 SECTION_FIGURES = {"boresight": ("boresight",), "gnss-shift": ("gnss-shift",), "check-points": ("rmse",),
@@ -171,6 +172,40 @@ def _adjustment_tables(out: dict, adjustments: dict, misfit: dict | None) -> Non
                           "GCPs"], rows))
     out["start"].append(("Boresight the images gave before the joint solve (paper convention, deg)",
                          ["method", "camera", "ax", "ay", "az"], cams))
+    rows, removed, comps = [], [], []
+    for name, a in adjustments.items():
+        sn, rel = a.get("snooping"), a.get("reliability")
+        if sn:
+            state = "clean" if sn.get("clean") else (sn.get("stopped") or "not clean")
+            rows.append([name, _f(sn.get("rounds")), _f(len(sn.get("rows") or [])), state,
+                         *([_f(rel.get(k), f) for k, f in (("tested", "d"), ("uncontrolled", "d"),
+                                                           ("mean_redundancy", ".3f"), ("median_mdb_px", ".2f"),
+                                                           ("max_boresight_effect_arcsec", ".2f"))]
+                           if rel else ["-"] * 5)])
+            cols = sn.get("columns") or []
+            keep = ("round", "action", "kind", "image", "point", "observation_row", "statistic", "dof", "w",
+                    "residual_1", "residual_2", "unit", "redundancy", "mdb")
+            at = [cols.index(c) for c in keep if c in cols]
+            removed += [[name] + [r[i] for i in at] for r in sn.get("rows") or []]
+        v = a.get("variance")
+        for c in (v or {}).get("components") or []:
+            how = "applied" if v.get("applied") else "reported"
+            comps.append([name, c["group"], _f(c.get("n"), "d"), _f(c.get("redundancy"), ".1f"),
+                          f"{_f(c.get('declared'))} {c.get('unit')}",
+                          f"{_f(c.get('estimated'))} {c.get('unit')}" if c.get("estimated") is not None else
+                          "not estimated", _pm(c.get("factor"), c.get("sigma_of_factor"), ".3f")
+                          if c.get("factor") is not None else "-", how])
+    out["snooping"].append(("Data snooping (Baarda's test of every measurement, removed one rule-bound round at a "
+                            "time) and reliability of the image measurements",
+                            ["method", "rounds", "removed", "end", "tested", "unchecked", "mean redundancy",
+                             "median MDB (px)", "max boresight effect (arcsec)"], rows))
+    out["snooping"].append(("Removed by data snooping (flagged.csv): test statistic T (chi2 with dof), Baarda's "
+                            "w, residual, redundancy number, minimal detectable blunder",
+                            ["method", "round", "action", "kind", "image", "point", "line", "T", "dof", "w",
+                             "residual 1", "residual 2", "unit", "redundancy", "MDB"], removed))
+    out["variance"].append(("Variance components: the sigma of each group of measurements estimated from the "
+                            "residuals (Förstner, redundancy numbers), beside the declared one",
+                            ["method", "group", "n", "redundancy", "declared", "estimated", "factor", "use"], comps))
 
 
 def _warnings(data: dict) -> list[str]:
