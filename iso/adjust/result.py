@@ -282,6 +282,21 @@ class AdjustmentResult:
                                       "note": "sigma0 and chi2 are those of the robust cost"}
         if self.start is not None:
             extra["start"] = self.start
+        if self.snooping is not None:
+            kinds = [r.kind for r in self.snooping.removed]
+            extra["snooping"] = {"rounds": self.snooping.rounds, "clean": bool(self.snooping.clean),
+                                 "removed_image_measurements": sum(k.startswith("projection") for k in kinds),
+                                 "gcps_made_check_points": [r.point for r in self.snooping.removed
+                                                            if r.kind == "gcp_prior"],
+                                 "records_rejected_kept": len(self.snooping.flagged_records),
+                                 "listed_in": "flagged.csv"}
+        if self.variance is not None:
+            extra["variance_components"] = {
+                "applied": bool(self.variance.applied), "iterations": self.variance.iterations,
+                "groups": {c.name: {"n": c.n, "redundancy": c.redundancy, "declared": c.declared, "unit": c.unit,
+                                    "factor": c.factor if c.estimated_ok else None,
+                                    "sigma_of_factor": c.sigma_of_factor if c.estimated_ok else None}
+                           for c in self.variance.components}}
         return Calibration(method=self.method, boresight_deg=m.boresight_deg, boresight_cov_deg2=m.boresight_cov_deg2,
                            lever_arm_m=m.lever_arm_m, lever_arm_cov_m2=m.lever_arm_cov_m2, sigma0=self.sigma0,
                            n_images=m.n_images, converged=self.converged, extra=extra)
