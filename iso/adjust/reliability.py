@@ -428,6 +428,22 @@ def _most_significant(score: np.ndarray, group: np.ndarray, sel: np.ndarray) -> 
     return out
 
 
+def significance(t: MeasurementTests) -> np.ndarray:
+    """-log(p value) of each measurement's test (-inf where untested), exact while the p-value is a float and by
+    its asymptotic form ``T/2 - (k/2 - 1) log(T/2) + log Gamma(k/2)`` beyond: blunders of 50 sigma stay ordered."""
+    out = np.full(len(t), -np.inf)
+    ok = t.controlled & np.isfinite(t.statistic)
+    p = np.asarray(t.p_value, dtype=float)
+    exact = ok & (p > 1e-200)
+    out[exact] = -np.log(p[exact])
+    far = ok & ~exact
+    if far.any():
+        k = t.rank[far].astype(float)
+        h = t.statistic[far] / 2.0
+        out[far] = h - (k / 2.0 - 1.0) * np.log(h) + np.array([math.lgamma(v / 2.0) for v in k])
+    return out
+
+
 def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS, adjust=None, progress=None):
     """Data snooping of ``block`` (module docstring) -> :class:`SnoopResult`.
 
@@ -457,7 +473,7 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         t = result.measurement_tests
         kind = t.kind.astype(str)
         proj = np.char.startswith(kind, "projection")
-        score = np.where(t.controlled, -np.log(np.maximum(t.p_value, 1e-300)), -np.inf)
+        score = significance(t)
         image_measure = t.rejected & proj
         gcp_coord = t.rejected & (kind == "gcp_prior")
         if not image_measure.any() and not gcp_coord.any():
