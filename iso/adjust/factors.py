@@ -126,7 +126,8 @@ def projection_factors(image_index, point_index, uv_px, sigma_px, calibrations, 
                        self_calibration: bool = False, cov_px2=None):
     """Projection factors for N image measurements -> ``gtsam.NonlinearFactorGraph`` of C++ factors.
 
-    ``image_index`` (N,), ``point_index`` (N,): which pose and which ground point (keys :func:`iso.adjust.keys.pose_key`,
+    ``image_index`` (N,), ``point_index`` (N,): which pose and which ground point (keys
+    :func:`iso.adjust.keys.pose_key`,
     :func:`iso.adjust.keys.point_key`). ``uv_px`` (N, 2): measured (distorted) pixels. ``sigma_px``: one σ or (N,).
     ``cov_px2`` (N, 2, 2) instead of ``sigma_px`` (then None): full covariances, e.g. of undistorted pixels
     (``Camera.calibration_for_graph``); a robust threshold is then scaled by each ``sqrt(trace / 2)``.

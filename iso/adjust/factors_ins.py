@@ -24,7 +24,8 @@ Noise of the attitude factor: the INS σ of (roll, pitch, heading) are used as t
 (x, y, z). This small-angle identification is exact for a level body: a perturbation (dr, dp, dh) of the Euler
 angles is the body rotation ``E (dr, dp, dh)`` with ``E = [[1, 0, -sin p], [0, cos r, sin r cos p], [0, -sin r,
 cos r cos p]]`` (the Euler kinematic matrix), which is I at r = p = 0. At a few degrees of roll or pitch the
-heading σ leaks into the other axes by sin(angle); the 'euler' reading of :func:`iso.geometry.rotations.attitude_cov_body` gives the full covariance.
+heading σ leaks into the other axes by sin(angle); the 'euler' reading of
+:func:`iso.geometry.rotations.attitude_cov_body` gives the full covariance.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 Each ``*_factors`` function takes the Block and its :class:`~iso.adjust.layout.Layout` and returns a list of
 factors (or a graph); :func:`build_graph` puts them together and records where each kind lies in the graph
 (:class:`FactorSpans`), so that residuals can be reported by kind. The factors themselves come from
-:mod:`iso.adjust.factors` (built-in GTSAM factors) and :mod:`iso.adjust.factors_ins` (the GNSS/INS CustomFactors); keys from
+:mod:`iso.adjust.factors` (built-in GTSAM factors) and :mod:`iso.adjust.factors_ins` (the GNSS/INS CustomFactors);
+keys from
 :mod:`iso.adjust.keys`. Check points never enter; only the observations in ``layout.obs_rows`` do.
 """
 

@@ -6,7 +6,8 @@
   the least-squares sense, ``sum_i (I - d_i d_i^T) (X - C_i) = 0`` with the unit rays ``d_i`` of the
   measurements (undistorted by the camera model; :func:`iso.geometry.rays.triangulate_rays`). A tie point whose
   rays are nearly parallel (largest ray angle below :data:`iso.geometry.rays.MIN_RAY_ANGLE_DEG`), or that falls
-  behind one of its cameras, cannot be initialised: it is returned in ``dropped`` (and :func:`iso.adjust.pipeline.adjust_block` leaves it out and reports it).
+  behind one of its cameras, cannot be initialised: it is returned in ``dropped`` (and
+  :func:`iso.adjust.pipeline.adjust_block` leaves it out and reports it).
 * GCPs at their surveyed coordinates; bias states and GNSS shifts zero; intrinsics as the project says.
 """
 

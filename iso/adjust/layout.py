@@ -101,7 +101,8 @@ class Layout:
 
 
 def mount_of(config, camera: int):
-    """The nominal mount record of ``camera`` (:meth:`iso.project.block.ProjectConfig.mount_of`; the project's ``[mount]``
+    """The nominal mount record of ``camera`` (:meth:`iso.project.block.ProjectConfig.mount_of`; the project's
+    ``[mount]``
     for a configuration without per-camera mounts)."""
     getter = getattr(config, "mount_of", None)
     return getter(camera) if getter is not None else config.mount

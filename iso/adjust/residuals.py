@@ -1,7 +1,8 @@
 """Residuals of the adjusted block by factor type, their statistics, and the a-posteriori sigma0.
 
 Residuals are measured minus adjusted, in the units people read: image measurements in pixels (as the camera saw
-them, with distortion, through :meth:`iso.geometry.camera.Camera.project`), GNSS positions in m (local ENU), INS attitude
+them, with distortion, through :meth:`iso.geometry.camera.Camera.project`), GNSS positions in m (local ENU), INS
+attitude
 in deg (body axes), GCP coordinates in m (adjusted minus surveyed, local ENU). Each also normalised by its σ.
 
 sigma0 = sqrt(chi² / dof) with chi² the sum of squared whitened residuals of all factors (priors included) and

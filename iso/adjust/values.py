@@ -3,7 +3,8 @@
 :class:`BlockState` holds every unknown of an ISO adjustment in the conventions of the rest of iso: camera
 rotations ``R_c2l`` (photogrammetric camera -> local), centres ``C_l``, ground points ``X_l`` (row j = point j of
 the :class:`~iso.adjust.layout.Layout`), per camera the boresight ``B`` (photogrammetric camera axes, ``R_c^l =
-R_b^l M B``), the lever arm (body axes, m) and the intrinsics (:class:`iso.geometry.camera.Camera`), the attitude-bias states
+R_b^l M B``), the lever arm (body axes, m) and the intrinsics (:class:`iso.geometry.camera.Camera`), the attitude-bias
+states
 (body axes, rad) and the per-strip GNSS shifts (local ENU, m).
 
 :func:`values_from_state` and :func:`state_from_values` convert both ways, through the keys of :mod:`iso.adjust.keys`

@@ -16,7 +16,8 @@ with unit weights, ``a = (sum A_i^T A_i)^-1 sum A_i^T L_i`` (eq. 4) = ``P mean(y
 tangent space (``B <- B Exp(d)``, photogrammetric camera axes), no small-angle assumption.
 
 **Error model, and why the covariance is honest.** INS: ``R~_b^l = R_b^l Exp(n)``, n in body axes, white with
-the attitude sigmas (:func:`iso.geometry.rotations.attitude_cov_body`) plus the bias the project declares (``[gnss_ins].attitude_bias``:
+the attitude sigmas (:func:`iso.geometry.rotations.attitude_cov_body`) plus the bias the project declares
+(``[gnss_ins].attitude_bias``:
 strip offsets or a random walk, :func:`ins_bias_nuisance`). Resection: ``R^_c^l = R_c^l Exp(e)``, e in camera
 axes. Then ``B_i = B Exp(e_i - B^T M^T n_i)`` to first order. The resection error has a part from the pixel noise
 (independent between images) and a part from the GCP survey errors, which images that see the same GCP share:

@@ -11,7 +11,8 @@ every calibration image from the GCPs it sees, with an honest covariance.
   its survey sigma (east, north, up), and one ``GenericProjectionFactorCal3DS2`` per measurement with its pixel
   sigma. This is the rigorous model: the survey error of a GCP enters the pose covariance, and the cross-covariance
   pose/GCP says how the pose moves with a shift of that GCP, which couples images that share it
-  (:attr:`Resection.gain_rot_photo`). A camera with k3 goes through :meth:`iso.geometry.camera.Camera.calibration_for_graph`
+  (:attr:`Resection.gain_rot_photo`). A camera with k3 goes through
+  :meth:`iso.geometry.camera.Camera.calibration_for_graph`
   (ideal pixels with their propagated 2x2 covariance).
 
 Pose covariance (``Resection.cov_pose``, 6x6): GTSAM's ``Pose3`` tangent, **rotation then translation**, both in
@@ -274,7 +275,8 @@ def resect_image(camera, uv_px, sigma_px, xyz_l, sigma_xyz_m, *, point_ids=None,
                  max_sigma_rot_deg: float = MAX_SIGMA_ROT_DEG, start=None) -> Resection:
     """Resection of one image from n GCP measurements (module docstring).
 
-    ``camera``: :class:`iso.geometry.camera.Camera`; ``uv_px`` (n, 2): measured (distorted) pixels, FORMAT.md convention;
+    ``camera``: :class:`iso.geometry.camera.Camera`; ``uv_px`` (n, 2): measured (distorted) pixels, FORMAT.md
+    convention;
     ``sigma_px`` (n,) or a scalar; ``xyz_l`` (n, 3): surveyed GCPs in the local frame; ``sigma_xyz_m`` (n, 3) or
     (3,): their survey sigmas along the local axes (east, north, up); ``start``: an optional approximate pose
     ``(R_c2l, C_l)`` (e.g. from the GNSS/INS), tried before the OpenCV starts. The solution is the refined start

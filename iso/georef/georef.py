@@ -10,7 +10,8 @@ photogrammetric camera axes, ``R_c^l = R^_c^l Exp(e)`` (rad), the centre in loca
 
 * INS attitude error n (body axes, ``R~_b^l = R_b^l Exp(n)``, the roll/pitch/heading sigmas per body axis as the
   ISO factors take them, :func:`iso.geometry.rotations.attitude_cov_body`): ``e = (M B)^T n``,
-  ``dC = -R_b^l [l]x n``; the same for the declared attitude bias (strip offsets or a random walk), which is correlated between images.
+  ``dC = -R_b^l [l]x n``; the same for the declared attitude bias (strip offsets or a random walk), which is
+  correlated between images.
 * GNSS position error (east, north, up of ``position_crs`` at the image, rotated to l): ``dC = dX_A``.
 * Boresight error db (right perturbation of B, photo axes; from the calibration's covariance of the paper angles
   through the Jacobian of ``Ry_cn(ay) Rx(ax) Rz(az)``): ``e = db``.

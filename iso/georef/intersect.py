@@ -96,7 +96,8 @@ class Intersection:
 def rays_from_pixels(camera, R_c2l, C_l, uv_px, sigma_px, cov_pose=None, cov_pose_joint=None) -> Rays:
     """Rays of n image measurements: ``R_c2l`` (n, 3, 3) and ``C_l`` (n, 3) the EO of the image of each measurement,
     ``uv_px`` (n, 2) measured (distorted) pixels, ``sigma_px`` (n,) or a number; ``camera`` one
-    :class:`iso.geometry.camera.Camera` or a sequence of n (the camera of each measurement). ``cov_pose`` (n, 6, 6): the EO
+    :class:`iso.geometry.camera.Camera` or a sequence of n (the camera of each measurement). ``cov_pose`` (n, 6, 6):
+    the EO
     covariance independent between images (rotation: right perturbation in photo camera axes; centre: local),
     None = exact EO; ``cov_pose_joint`` (6n, 6n): the whole stacked EO covariance when the images share errors
     (:meth:`iso.georef.EO.joint_cov`).

@@ -1,6 +1,7 @@
 """The flight simulator: calibration and production flights with known truth (issue 3).
 
-``simulate(settings, seed)`` makes a :class:`SimulatedFlight` (a :class:`iso.project.block.Block` as the sensors reported
+``simulate(settings, seed)`` makes a :class:`SimulatedFlight` (a :class:`iso.project.block.Block` as the sensors
+reported
 it, plus its :class:`Truth`); ``write_flight(folder, flight)`` writes it as a project folder with ``truth/``.
 Settings come from a preset (:mod:`iso.simulate.presets`) changed by dotted keys
 (:func:`iso.simulate.overrides.apply_overrides`). A multi-camera rig (``rig.*``, the ``oblique-rig`` preset) gives

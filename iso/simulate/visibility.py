@@ -1,7 +1,8 @@
 """Which images see which ground points, and where: the simulated measurements before noise.
 
 A point is measured in an image when it lies in front of the camera and its projection (with distortion, by
-:meth:`iso.geometry.camera.Camera.project`) falls at least ``margin_px`` inside the image edge. Its ideal (distortion-free)
+:meth:`iso.geometry.camera.Camera.project`) falls at least ``margin_px`` inside the image edge. Its ideal
+(distortion-free)
 projection must also lie within :data:`IDEAL_LIMIT` image half-sizes of the centre, so that a polynomial lens
 model far outside its field of view cannot fold a distant point back into the image. Occlusion by the terrain
 is not modelled (gentle terrain seen from above).

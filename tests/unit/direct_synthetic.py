@@ -57,7 +57,8 @@ class SyntheticFlight:
         return self.obs_uv[sel], self.gcp_surveyed[g], self.gcp_true[g], self.gcp_ids[g]
 
     def to_block(self, origin=(26.25, 105.93, 1300.0), drop=None):
-        """The flight as an :class:`iso.project.block.Block` (attitude 'rph-ned'); ``drop``: {image: n} keeps only the first
+        """The flight as an :class:`iso.project.block.Block` (attitude 'rph-ned'); ``drop``: {image: n} keeps only the
+        first
         n GCP measurements of those images (to make images with too few GCPs)."""
         from iso.project.block import Block, GnssInsSettings, Images, Mount, Observations, Points, ProjectConfig
         from iso.geometry.frames import LocalFrame

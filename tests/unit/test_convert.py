@@ -1,4 +1,5 @@
-"""Tests of iso/geometry/convert.py: attitude conversions against georef.csv, oracles from iso.geometry.frames, round trips, the
+"""Tests of iso/geometry/convert.py: attitude conversions against georef.csv, oracles from iso.geometry.frames, round
+trips, the
 boresight direction, and the attitude-table reader's errors."""
 
 from __future__ import annotations
