@@ -12,6 +12,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
+#: A value quoted in a message is cut to this many characters (a 1 MB field must not become a 1 MB message).
+MAX_SHOWN_CHARS = 80
+#: An InputError's message is cut to this many characters, the rest replaced by a note of how much was cut.
+MAX_MESSAGE_CHARS = 2000
+
+
+def shown(value, limit: int = MAX_SHOWN_CHARS) -> str:
+    """``repr(value)`` for an error message, cut to ``limit`` characters with the length of what was cut."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int too large for its decimal text (sys.get_int_max_str_digits)
+        text = f"<an integer of about {value.bit_length() * 0.30103:.0f} digits>"
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text) - limit} more characters)"
+
 
 class IsoError(Exception):
     """Base class of every error iso raises on purpose."""
@@ -21,11 +37,14 @@ class InputError(IsoError, ValueError):
     """Bad input: a malformed file, an impossible value, an unknown key.
 
     ``file``, ``line`` (1-based, as an editor counts) and ``column`` (a column name, or a key path for TOML) say
-    where; any of them may be None when it does not apply. ``str(err)`` gives one line: ``file:line: column: msg``.
+    where; any of them may be None when it does not apply. ``str(err)`` gives one line: ``file:line: column: msg``;
+    a message longer than :data:`MAX_MESSAGE_CHARS` is cut (values in messages go through :func:`shown`).
     """
 
     def __init__(self, message: str, *, file: str | Path | None = None, line: int | None = None,
                  column: str | None = None):
+        if len(message) > MAX_MESSAGE_CHARS:
+            message = f"{message[:MAX_MESSAGE_CHARS]}... ({len(message) - MAX_MESSAGE_CHARS} more characters)"
         self.message = message
         self.file = None if file is None else str(file)
         self.line = line
@@ -40,7 +59,9 @@ class InputError(IsoError, ValueError):
                 where += f":{self.line}"
             where += ": "
         if self.column is not None:
-            where += f"column '{self.column}': "
+            column = self.column if len(self.column) <= MAX_SHOWN_CHARS else (
+                f"{self.column[:MAX_SHOWN_CHARS]}... ({len(self.column) - MAX_SHOWN_CHARS} more characters)")
+            where += f"column '{column}': "
         return where + self.message
 
 

@@ -178,6 +178,7 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     from pathlib import Path
 
     from iso.project.results import write_calibration, write_eo_csv
+    from iso.textio import atomic_write_text
 
     extra = dict(calibration_extra or {})
 
@@ -198,7 +199,7 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     paths += write_checks(out, block, result)
     if summary:
         path = out / "summary.txt"
-        path.write_text(summary_text(block, result, status=status) + "\n", encoding="utf-8")
+        atomic_write_text(path, summary_text(block, result, status=status) + "\n")
         paths.append(path)
     return paths
 

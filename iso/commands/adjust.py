@@ -48,6 +48,7 @@ def run(args) -> int:
                                       status_line)
     from iso.project import load_project, read_calibration
     from iso.report import write_report
+    from iso.textio import atomic_write_text
 
     options = options_from_args(args)
     block = load_project(args.project)
@@ -61,7 +62,7 @@ def run(args) -> int:
     status = status_line(misfits, args.accept_misfit)
     if refused:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.txt").write_text(summary_text(block, result, status=status) + "\n", encoding="utf-8")
+        atomic_write_text(out / "summary.txt", summary_text(block, result, status=status) + "\n")
         write_checks(out, block, result)
     else:
         write_results(out, block, result, calibration_extra=calibration_record(misfits) or None, status=status)

@@ -25,6 +25,7 @@ import numpy as np
 
 from iso.commands.options import add_adjust_options, options_from_args, print_warnings
 from iso.methods import METHODS
+from iso.textio import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -272,9 +273,9 @@ def run(args) -> int:
     status = status_line(misfits, args.accept_misfit)
     out.mkdir(parents=True, exist_ok=True)
     summary = outputs.summary(status)
-    (out / "summary.md").write_text(summary, encoding="utf-8")
+    atomic_write_text(out / "summary.md", summary)
     for name, text in outputs.diagnostics.items():
-        (out / name).write_text(text, encoding="utf-8")
+        atomic_write_text(out / name, text)
     if not refused:
         outputs.write(out, misfits)
     reports = mark_reports(outputs.reports, misfits, refused)

@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from iso.errors import InputError, NumericalError
+from iso.errors import InputError, NumericalError, shown
 from iso.geometry.rotations import F_CV_PHOTO, check_rotation, rot3_from_matrix
 
 #: Newton iterations allowed to invert the distortion (realistic lenses need 3-6).
@@ -53,6 +53,9 @@ FOV_DEG_RANGE = (1.0, 170.0)
 #: The unit mistakes the messages suggest: (factor from the value given to mm, the unit it was then given in).
 _UNIT_GUESSES = ((1e-3, "um"), (1e3, "m"))
 
+#: Image width and height a camera may have, pixels (the largest aerial sensors have about 26,000 x 17,000).
+MAX_IMAGE_PX = 1_000_000
+
 _DISTORTION = ("k1", "k2", "k3", "p1", "p2")
 _TOML_KEYS = ("name", "width_px", "height_px", "focal_px", "focal_mm", "pixel_mm", "cx_px", "cy_px") + _DISTORTION
 
@@ -66,14 +69,21 @@ def _points(a, dim: int, name: str) -> tuple[np.ndarray, tuple[int, ...]]:
 
 
 def _real(value, column: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
-        raise InputError(f"must be a finite number, got {value!r}", column=column)
+    finite = False
+    if not isinstance(value, bool) and isinstance(value, numbers.Real):
+        try:
+            finite = math.isfinite(float(value))
+        except OverflowError:  # an integer beyond the float range
+            pass
+    if not finite:
+        raise InputError(f"must be a finite number, got {shown(value)}", column=column)
     return float(value)
 
 
 def _positive_int(value, column: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) <= 0:
-        raise InputError(f"must be a positive integer, got {value!r}", column=column)
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 < int(value) <= MAX_IMAGE_PX:
+        raise InputError(f"must be a positive integer (at most {MAX_IMAGE_PX} pixels), got {shown(value)}",
+                         column=column)
     return int(value)
 
 
@@ -134,7 +144,7 @@ class Camera:
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name.strip():
-            raise InputError(f"camera name must be a non-empty string, got {self.name!r}", column="name")
+            raise InputError(f"camera name must be a non-empty string, got {shown(self.name)}", column="name")
         for key in ("width_px", "height_px"):
             object.__setattr__(self, key, _positive_int(getattr(self, key), key))
         for key in ("focal_px", "cx_px", "cy_px") + _DISTORTION:

@@ -136,6 +136,11 @@ def _parse_text(text: str) -> pyproj.CRS:
         raise InputError(f"unknown CRS {text!r}: {err}") from None
 
 
+#: Relative tolerance (to 1 + |value|, in the CRS's units) of the round trip CRS -> WGS84 -> CRS of an input check
+#: (:func:`geodetic_from_crs` ``round_trip``); PROJ's own round trip is ~1e-9 m.
+ROUND_TRIP_RTOL = 1e-6
+
+
 def parse_crs(crs) -> pyproj.CRS:
     """A CRS as anything pyproj accepts ("EPSG:32648", a WKT or PROJ string, an int, a ``pyproj.CRS``) ->
     ``pyproj.CRS``; :class:`InputError` if pyproj does not know it. Parsed texts are cached."""
@@ -221,14 +226,27 @@ def _transform(info: _CrsInfo, transformer, a, b, c, direction: str):
     return out
 
 
-def geodetic_from_crs(crs, xyz):
+def geodetic_from_crs(crs, xyz, *, round_trip: bool = False):
     """Coordinates in ``crs`` (x=east/lon, y=north/lat, z=ellipsoidal h), shape (3,) or (N, 3) -> WGS84
-    (lat_deg, lon_deg, h_m)."""
+    (lat_deg, lon_deg, h_m).
+
+    ``round_trip``: also convert back and refuse (InputError) coordinates that do not come back to within
+    :data:`ROUND_TRIP_RTOL` of themselves -- far outside a projection's domain PROJ folds them onto some other
+    place (a UTM northing of 1e9 m gives a latitude of 1.8 degrees) instead of failing. For input checks.
+    """
     info = _info(crs)
     xyz = _points(f"coordinates in {info.crs.name}", xyz)
     lon, lat, h = _transform(info, info.to_crs, xyz[..., 0], xyz[..., 1], xyz[..., 2], "INVERSE")
     if np.any(np.abs(lat) > 90.0):
         raise InputError(f"coordinates in {info.crs.name} give a latitude beyond +/-90 degrees (x, y swapped?)")
+    if round_trip and info.kind in ("projected", "compound"):
+        back = np.stack(_transform(info, info.to_crs, lon, lat, h, "FORWARD"), -1)
+        off = np.abs(back - xyz) > ROUND_TRIP_RTOL * (1.0 + np.abs(xyz))
+        if off.any():
+            i = np.unravel_index(int(np.argmax(off.any(axis=-1).reshape(-1))), off.shape[:-1])
+            raise InputError(f"coordinates {xyz[i].tolist()} lie outside the domain of CRS {info.crs.name!r} (PROJ "
+                             f"maps them to lat {float(np.asarray(lat)[i]):.6g}, lon {float(np.asarray(lon)[i]):.6g}, "
+                             f"which converts back to {back[i].tolist()})")
     return _scalar_out(lat, lon, h)
 
 
@@ -252,7 +270,10 @@ def _factors(info: _CrsInfo, lon_deg, lat_deg):
     lon, lat = np.broadcast_arrays(_finite("longitude", lon_deg), _latitude(lat_deg))
     # get_factors wants the CRS's own geodetic coordinates; the datum shift from WGS84 (if any) first.
     lon_own, lat_own, _ = _transform(info, info.to_own_geodetic, lon, lat, np.zeros_like(lon), "FORWARD")
-    return info.proj.get_factors(lon_own, lat_own, errcheck=True)
+    try:
+        return info.proj.get_factors(lon_own, lat_own, errcheck=True)
+    except ProjError as err:  # e.g. "Point outside of projection domain"
+        raise InputError(f"pyproj has no scale factor or convergence of CRS {info.crs.name!r} there: {err}") from None
 
 
 def meridian_convergence_deg(crs, lon_deg, lat_deg):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError
+from iso.errors import InputError, shown
 from iso.textio import read_text
 
 #: Samples per evaluation batch of the march along the ray.
@@ -69,43 +69,89 @@ class DemGrid:
         return np.where(inside, h, np.nan)
 
 
+#: The header keys of an ESRI ASCII grid (lower case; the file may write them in any case).
+DEM_HEADER_KEYS = ("ncols", "nrows", "xllcorner", "yllcorner", "xllcenter", "yllcenter", "cellsize", "nodata_value")
+#: Nodes a DEM may have along one axis (a 10 m grid over 10,000 km).
+DEM_MAX_NODES = 1_000_000
+
+
 def read_dem(path, *, crs: str | None = None, sigma_height_m: float = 0.0) -> DemGrid:
     """Read an ESRI ASCII grid: header ``ncols, nrows, xllcorner|xllcenter, yllcorner|yllcenter, cellsize,
     [NODATA_value]``, then the rows from north to south. Heights must be ellipsoidal; ``crs`` is the grid's CRS
-    (None: the local frame)."""
+    (None: the local frame).
+
+    Checked (InputError naming the file, the line and the key): every header key known and given once, its value
+    a finite number; ``ncols`` and ``nrows`` integers in [2, :data:`DEM_MAX_NODES`], ``cellsize`` > 0; exactly
+    ``ncols x nrows`` finite heights (no-data nodes as ``NODATA_value``), not all of them no data.
+    """
     path = Path(path)
     lines = read_text(path).splitlines()
     header: dict[str, float] = {}
+    header_line: dict[str, int] = {}
     k = 0
     while k < len(lines) and lines[k].strip() and lines[k].split()[0][0].isalpha():
         key, *rest = lines[k].split()
+        name = key.lower()
+        if name not in DEM_HEADER_KEYS:
+            raise InputError(f"unknown header key (an ESRI ASCII grid has {', '.join(DEM_HEADER_KEYS)})", file=path,
+                             line=k + 1, column=key)
+        if name in header:
+            raise InputError(f"header key given twice (first on line {header_line[name]})", file=path, line=k + 1,
+                             column=key)
         if len(rest) != 1:
-            raise InputError(f"header line needs one value, got {lines[k]!r}", file=path, line=k + 1)
+            raise InputError(f"header line needs one value, got {shown(lines[k])}", file=path, line=k + 1)
         try:
-            header[key.lower()] = float(rest[0])
+            value = float(rest[0])
         except ValueError:
-            raise InputError(f"not a number: {rest[0]!r}", file=path, line=k + 1, column=key) from None
+            raise InputError(f"not a number: {shown(rest[0])}", file=path, line=k + 1, column=key) from None
+        if not np.isfinite(value):
+            raise InputError(f"not a finite number: {shown(rest[0])}", file=path, line=k + 1, column=key)
+        header[name], header_line[name] = value, k + 1
         k += 1
     for key in ("ncols", "nrows", "cellsize"):
         if key not in header:
             raise InputError("missing header key", file=path, column=key)
+    for key in ("ncols", "nrows"):
+        if not (header[key].is_integer() and 2 <= header[key] <= DEM_MAX_NODES):
+            raise InputError(f"must be an integer in [2, {DEM_MAX_NODES}], got {header[key]:g}", file=path,
+                             line=header_line[key], column=key)
     nx, ny, cell = int(header["ncols"]), int(header["nrows"]), header["cellsize"]
+    if not cell > 0:
+        raise InputError(f"must be > 0, got {cell:g}", file=path, line=header_line["cellsize"], column="cellsize")
     corner = "xllcorner" in header
-    if corner == ("xllcenter" in header) or ("yllcorner" in header) != corner:
+    if corner == ("xllcenter" in header) or ("yllcorner" in header) != corner or ("yllcenter" in header) == corner:
         raise InputError("give xllcorner and yllcorner, or xllcenter and yllcenter", file=path)
     x0 = header["xllcorner"] + cell / 2 if corner else header["xllcenter"]
     y_low = header["yllcorner"] + cell / 2 if corner else header["yllcenter"]
+    tokens = [line.split() for line in lines[k:]]
     try:
-        values = np.array(" ".join(lines[k:]).split(), dtype=float)
+        values = np.array([t for row in tokens for t in row], dtype=float)
     except ValueError:
-        raise InputError("grid values must be numbers", file=path, line=k + 1) from None
+        for number, row in enumerate(tokens, start=k + 1):
+            for t in row:
+                try:
+                    float(t)
+                except ValueError:
+                    raise InputError(f"grid value {shown(t)} is not a number", file=path, line=number) from None
+        raise  # pragma: no cover  (numpy and float() disagree)
     if values.size != nx * ny:
         raise InputError(f"expected {nx} x {ny} = {nx * ny} values, got {values.size}", file=path, line=k + 1)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argmax(bad))
+        line = k + 1 + int(np.searchsorted(np.cumsum([len(t) for t in tokens]), i, side="right"))
+        raise InputError(f"grid value {values[i]!r} is not a finite height (give no-data nodes as NODATA_value)",
+                         file=path, line=line)
     H = values.reshape(ny, nx)
     if "nodata_value" in header:
         H[H == header["nodata_value"]] = np.nan
+        if np.isnan(H).all():
+            raise InputError("every node is NODATA_value: the grid has no heights", file=path)
     # Row 0 of the file is the northernmost: y0 is its centre and rows go south (dy < 0).
-    return DemGrid(x0, y_low + (ny - 1) * cell, cell, -cell, H, crs=crs, sigma_height_m=sigma_height_m)
+    try:
+        return DemGrid(x0, y_low + (ny - 1) * cell, cell, -cell, H, crs=crs, sigma_height_m=sigma_height_m)
+    except InputError as err:
+        raise InputError(err.message, file=path, column=err.column) from None
 
 
 def _grid_coordinates(dem: DemGrid, frame, xyz_l: np.ndarray) -> np.ndarray:

@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError
+from iso.errors import InputError, shown
 from iso.geometry.convert import convention_name, convert_angles_deg, same_crs
 from iso.geometry.geodesy import crs_from_geodetic, geodetic_from_crs, parse_crs
 from iso.geometry.rotations import CONVENTION_COLUMNS, R_C2B_NADIR
 from iso.project.csvtable import read_csv_table, write_csv
+from iso.project.reader import geodetic_rows
 
 #: Columns an attitude table may carry besides image, x, y, z and the angles; copied to the output unchanged.
 PASSTHROUGH_COLUMNS = ("time_s", "strip", "camera", "sigma_x_m", "sigma_y_m", "sigma_z_m")
@@ -37,6 +38,8 @@ class AttitudeTable:
     convention: str
     crs: str
     extra: dict = field(default_factory=dict)
+    source: str | None = None          # the file it was read from, and the line of each row: for messages
+    lines: np.ndarray | None = None
 
     def __post_init__(self):
         convention_name(self.convention, "table")
@@ -72,9 +75,8 @@ def read_attitude_table(path, convention: str, crs: str) -> AttitudeTable:
     table.check_range(middle, angles[:, 1], -90.0, 90.0, what="angle")
     extra = {c: np.array([s.strip() for s in table.raw(c)], dtype=object)
              for c in table.header if c in PASSTHROUGH_COLUMNS}
-    if len(table) and parse_crs(crs).is_geographic:
-        table.check_range("y", xyz[:, 1], -90.0, 90.0, what="latitude")
-    return AttitudeTable(image, xyz, angles, convention, crs, extra)
+    geodetic_rows(table, crs, xyz)  # coordinates pyproj cannot convert: an error at their row
+    return AttitudeTable(image, xyz, angles, convention, crs, extra, str(table.path), table.lines.copy())
 
 
 def convert_table(table: AttitudeTable, to_convention: str, out_crs: str | None = None, *, R_c2b=R_C2B_NADIR,
@@ -84,12 +86,41 @@ def convert_table(table: AttitudeTable, to_convention: str, out_crs: str | None 
     out_crs = table.crs if out_crs is None else out_crs
     convention_name(to_convention, "output")
     if len(table) == 0:
-        return AttitudeTable(table.image, table.xyz, table.angles_deg, to_convention, out_crs, dict(table.extra))
-    lat, lon, h = geodetic_from_crs(table.crs, table.xyz)
-    xyz_out = table.xyz.copy() if same_crs(table.crs, out_crs) else crs_from_geodetic(out_crs, lat, lon, h)
-    angles = convert_angles_deg(table.angles_deg, table.convention, to_convention, lat_deg=lat, lon_deg=lon,
-                                from_crs=table.crs, to_crs=out_crs, R_c2b=R_c2b, boresight_deg=boresight_deg)
-    return AttitudeTable(table.image, xyz_out, angles.reshape(-1, 3), to_convention, out_crs, dict(table.extra))
+        return AttitudeTable(table.image, table.xyz, table.angles_deg, to_convention, out_crs, dict(table.extra),
+                             table.source, table.lines)
+
+    def convert(rows):
+        lat, lon, h = geodetic_from_crs(table.crs, table.xyz[rows])
+        xyz = table.xyz[rows].copy() if same_crs(table.crs, out_crs) else crs_from_geodetic(out_crs, lat, lon, h)
+        angles = convert_angles_deg(table.angles_deg[rows], table.convention, to_convention, lat_deg=lat,
+                                    lon_deg=lon, from_crs=table.crs, to_crs=out_crs, R_c2b=R_c2b,
+                                    boresight_deg=boresight_deg)
+        xyz, angles = np.reshape(xyz, (-1, 3)), np.reshape(angles, (-1, 3))
+        if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(angles))):
+            raise InputError(f"the conversion to {out_crs} ({to_convention}) gives no finite position or angles")
+        return xyz, angles
+
+    try:
+        xyz_out, angles = convert(slice(None))
+    except InputError as err:
+        if table.source is None:
+            raise
+        lo, hi = 0, len(table)  # the first row whose prefix fails (bisection on prefixes), for the message
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            try:
+                convert(slice(lo, mid))
+                lo = mid
+            except InputError:
+                hi = mid
+        try:
+            convert(slice(lo, lo + 1))
+        except InputError as one:
+            err = one
+        raise InputError(f"image {shown(table.image[lo])}: {err.message}", file=table.source,
+                         line=None if table.lines is None else int(table.lines[lo])) from None
+    return AttitudeTable(table.image, xyz_out, angles, to_convention, out_crs, dict(table.extra), table.source,
+                         table.lines)
 
 
 def write_attitude_table(path, table: AttitudeTable, comments=()) -> None:

@@ -20,8 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError
-from iso.textio import read_text
+from iso.errors import InputError, shown
+from iso.textio import atomic_output, read_text
+
+#: The smallest standard deviation an input may give: its weight 1/sigma^2 (and products of a few of them) must be
+#: a finite float64 (a sigma of 5e-324 would be an infinite weight in the adjustment).
+MIN_SIGMA = 1e-100
 
 
 class CsvTable:
@@ -82,7 +86,7 @@ class CsvTable:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.argmax(bad))
-            raise self.error(f"value {raw[i].strip()!r} is not a finite number", row=i, column=name)
+            raise self.error(f"value {shown(raw[i].strip())} is not a finite number", row=i, column=name)
         return values
 
     def _floats_slow(self, name: str, raw: list[str], default) -> np.ndarray:
@@ -100,7 +104,7 @@ class CsvTable:
                 try:
                     values[i] = float(stripped[i])
                 except ValueError:
-                    raise self.error(f"value {stripped[i]!r} is not a number", row=int(i), column=name) from None
+                    raise self.error(f"value {shown(stripped[i])} is not a number", row=int(i), column=name) from None
         return values
 
     def check_range(self, name: str, values: np.ndarray, lo: float, hi: float, what: str = "value"):
@@ -111,11 +115,14 @@ class CsvTable:
             raise self.error(f"{what} {float(values[i])!r} is outside [{lo:g}, {hi:g}]", row=i, column=name)
 
     def check_positive(self, name: str, values: np.ndarray):
-        """Error at the first value <= 0 (standard deviations)."""
-        bad = ~(values > 0)
+        """Error at the first value <= 0 or below :data:`MIN_SIGMA` (standard deviations)."""
+        bad = ~(values >= MIN_SIGMA)
         if bad.any():
             i = int(np.argmax(bad))
-            raise self.error(f"a standard deviation must be > 0, got {float(values[i])!r}", row=i, column=name)
+            v = float(values[i])
+            raise self.error(f"a standard deviation must be > 0, got {v!r}" if not v > 0 else
+                             f"a standard deviation must be > 0 and at least {MIN_SIGMA:g} (its weight 1/sigma^2 "
+                             f"must be a finite number), got {v!r}", row=i, column=name)
 
     def check_unique(self, name: str, values: np.ndarray, what: str):
         """Error at the second occurrence of the first repeated value."""
@@ -124,7 +131,7 @@ class CsvTable:
         seen: dict = {}
         for i, v in enumerate(values.tolist()):
             if v in seen:
-                raise self.error(f"duplicate {what} {v!r} (first on line {int(self.lines[seen[v]])})", row=i,
+                raise self.error(f"duplicate {what} {shown(v)} (first on line {int(self.lines[seen[v]])})", row=i,
                                  column=name)
             seen[v] = i
 
@@ -245,9 +252,10 @@ def read_csv_table(path: str | Path, required: Sequence[str], optional: Sequence
 
 def write_csv(path: str | Path, header: Sequence[str], columns: Sequence[Sequence[str]], comments: Sequence[str] = ()):
     """Write text columns as a project CSV (UTF-8, "\\n" line ends); fields are quoted only where they must be,
-    and a row whose first field starts with ``#`` is quoted whole, so that it cannot read as a comment."""
+    and a row whose first field starts with ``#`` is quoted whole, so that it cannot read as a comment. Written
+    atomically (:func:`iso.textio.atomic_output`): an error or a kill mid-write leaves an earlier file intact."""
     path = Path(path)
-    with open(path, "w", encoding="utf-8", newline="") as fh:
+    with atomic_output(path, "w", encoding="utf-8", newline="") as fh:
         for c in comments:
             fh.write(f"# {c}\n")
         writer = csv.writer(fh, lineterminator="\n")

@@ -27,9 +27,10 @@ observations.csv
     in images.csv; one observation per (image, point); the pixel inside the image of that image's camera,
     ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``.
 everywhere
-    numbers finite; standard deviations > 0 (an empty optional σ takes the default); for a geographic CRS
+    numbers finite; standard deviations > 0 and at least :data:`iso.project.csvtable.MIN_SIGMA` (an empty
+    optional σ takes the default); for a geographic CRS
     longitude (x) in [-180, 180] and latitude (y) in [-90, 90]; coordinates pyproj cannot convert are reported at
-    their row.
+    their row; ellipsoidal heights (converted) in :data:`HEIGHT_RANGE_M`.
 
 The local frame is ``[frame].origin`` or, for "auto", :meth:`LocalFrame.auto` of the image positions. For
 ``rph-ned`` ``R_b^l = R_n^l(P) R_b^n(roll, pitch, heading)``; for ``opk``/``pok`` the angles give the camera in the
@@ -54,6 +55,9 @@ DEFAULT_POINT_SIGMA_M = (0.02, 0.02, 0.03)
 ANGLE_RANGES_DEG = ((-180.0, 180.0), (-90.0, 90.0), (-360.0, 360.0))
 
 XYZ = ("x", "y", "z")
+#: Ellipsoidal heights an image or a surveyed point may have, m: from below the deepest ocean trench (-11 km) to
+#: the edge of space (100 km). Outside, z is in another unit or column (or a CRS is wrong), not a height.
+HEIGHT_RANGE_M = (-12_000.0, 100_000.0)
 SIGMA_XYZ = ("sigma_x_m", "sigma_y_m", "sigma_z_m")
 #: The images of one exposure: GNSS/INS positions (local frame, m) and attitudes (geodesic angle of the body
 #: rotations, deg) may differ by the rounding of the file, no more. For opk/pok each row's body attitude is its
@@ -79,8 +83,10 @@ def _xyz(table: CsvTable, default_sigma=None):
     return xyz, sigma.reshape(-1, 3)
 
 
-def _geodetic(table: CsvTable, crs: str, xyz: np.ndarray):
-    """Coordinates of the rows of ``table`` in ``crs`` -> WGS84 (lat, lon, h), errors at the first bad row."""
+def geodetic_rows(table: CsvTable, crs: str, xyz: np.ndarray):
+    """Coordinates of the rows of ``table`` in ``crs`` -> WGS84 (lat, lon, h), errors at the first bad row (for a
+    geographic CRS, longitude in [-180, 180] and latitude in [-90, 90]; then what pyproj cannot convert or does not
+    convert back to itself (far outside a projection's domain); then heights in :data:`HEIGHT_RANGE_M`)."""
     from iso.geometry.geodesy import geodetic_from_crs, parse_crs
 
     if parse_crs(crs).is_geographic:
@@ -89,17 +95,24 @@ def _geodetic(table: CsvTable, crs: str, xyz: np.ndarray):
     if len(xyz) == 0:
         return np.zeros(0), np.zeros(0), np.zeros(0)
     try:
-        return geodetic_from_crs(crs, xyz.reshape(-1, 3))
+        lat, lon, h = geodetic_from_crs(crs, xyz.reshape(-1, 3), round_trip=True)
     except InputError as err:
         lo, hi = 0, len(xyz)  # the first row whose prefix fails: bisection on prefixes
         while hi - lo > 1:
             mid = (lo + hi) // 2
             try:
-                geodetic_from_crs(crs, xyz[lo:mid])
+                geodetic_from_crs(crs, xyz[lo:mid], round_trip=True)
                 lo = mid
             except InputError:
                 hi = mid
         raise table.error(f"cannot convert x, y, z from {crs}: {err.message}", row=lo, column="x") from None
+    lo, hi = HEIGHT_RANGE_M
+    bad = ~((np.atleast_1d(h) >= lo) & (np.atleast_1d(h) <= hi))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise table.error(f"x, y, z in {crs} give the ellipsoidal height {float(np.atleast_1d(h)[i]):.6g} m, outside "
+                          f"[{lo:g}, {hi:g}] m: is z in another unit or column, or the CRS wrong?", row=i, column="z")
+    return lat, lon, h
 
 
 def _strictly_increasing_within(table: CsvTable, group: np.ndarray, values: np.ndarray, column: str, camera=None):
@@ -173,7 +186,7 @@ def _read_images(folder: Path, config: ProjectConfig, several_cameras: bool):
                                       for c, d in zip(angle_cols, config.gnss_ins.attitude_sigma_deg)])
     for j, c in enumerate(angle_cols):
         table.check_positive(f"sigma_{c}", sigma_attitude[:, j])
-    lat, lon, h = _geodetic(table, config.gnss_ins.position_crs, xyz)
+    lat, lon, h = geodetic_rows(table, config.gnss_ins.position_crs, xyz)
     return table, dict(ids=ids, time_s=time_s, strip=strip, camera=camera, exposure=exposure, xyz=xyz, lat=lat,
                        lon=lon, h=h, angles_deg=angles, sigma_position_m=sigma_position,
                        sigma_attitude_deg=sigma_attitude)
@@ -280,7 +293,7 @@ def _read_points(folder: Path, config: ProjectConfig, frame) -> tuple[CsvTable, 
         i = int(np.argmax(bad))
         raise table.error(f"role {role[i]!r} is not one of {', '.join(POINT_ROLES)}", row=i, column="role")
     xyz, sigma = _xyz(table, DEFAULT_POINT_SIGMA_M)
-    lat, lon, h = _geodetic(table, config.points_crs, xyz)
+    lat, lon, h = geodetic_rows(table, config.points_crs, xyz)
     xyz_l = frame.local_from_geodetic(lat, lon, h).reshape(-1, 3)
     return table, Points(ids=ids, role=role, xyz_l=xyz_l, xyz_crs=xyz, sigma_m=sigma)
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError
-from iso.textio import read_text
+from iso.errors import InputError, shown
+from iso.textio import atomic_write_text, read_text
 from iso.project.csvtable import write_csv
 
 #: Relative asymmetry and negative-eigenvalue tolerance of a covariance (to its largest element).
@@ -30,31 +30,44 @@ _CORE = ("method", "boresight_deg", "boresight_cov_deg2", "lever_arm_m", "lever_
          "converged")
 
 
+def _numbers(value, shape: tuple[int, ...], key: str, what: str) -> np.ndarray:
+    """``value`` as a float array of ``shape``: nested lists (or arrays) of numbers -- not text, not booleans, not
+    null, finite (an integer beyond the float range is not). InputError naming ``key`` otherwise."""
+    def walk(v, depth: int):
+        if depth == len(shape):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputError(f"must be {what.replace('finite ', '')}, got {shown(value)} ({shown(v)} is not a "
+                                 f"number)", column=key)
+            try:
+                f = float(v)
+            except OverflowError:
+                f = math.inf
+            if not math.isfinite(f):
+                raise InputError(f"must be {what}, got {shown(value)} ({shown(v)} is not finite)", column=key)
+            return f
+        if not isinstance(v, (list, tuple, np.ndarray)) or len(v) != shape[depth]:
+            raise InputError(f"must be {what}, got {shown(value)}", column=key)
+        return [walk(x, depth + 1) for x in v]
+
+    return np.array(walk(value, 0), dtype=float).reshape(shape)
+
+
 def _vector(value, key: str) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"must be 3 numbers, got {value!r}", column=key) from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"must be 3 finite numbers, got {value!r}", column=key)
-    return v
+    return _numbers(value, (3,), key, "3 finite numbers")
 
 
 def _covariance(value, key: str) -> np.ndarray:
-    try:
-        C = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"must be a 3x3 matrix, got {value!r}", column=key) from None
-    if C.shape != (3, 3) or not np.all(np.isfinite(C)):
-        raise InputError(f"must be a 3x3 matrix of finite numbers, got shape {C.shape}", column=key)
+    C = _numbers(value, (3, 3), key, "a 3x3 matrix")
     scale = max(float(np.abs(C).max()), np.finfo(float).tiny)
-    if np.abs(C - C.T).max() > COV_RTOL * scale:
+    S = C / scale  # the tests on the matrix scaled to 1: no overflow for elements near the float range
+    if np.abs(S - S.T).max() > COV_RTOL:
         raise InputError("covariance is not symmetric", column=key)
-    C = (C + C.T) / 2
-    if np.linalg.eigvalsh(C).min() < -COV_RTOL * scale:
-        raise InputError(f"covariance is not positive semi-definite (eigenvalues {np.linalg.eigvalsh(C).tolist()})",
-                         column=key)
-    return C
+    eigenvalues = np.linalg.eigvalsh((S + S.T) / 2)
+    if eigenvalues.min() < -COV_RTOL:
+        with np.errstate(over="ignore"):
+            shown_values = (eigenvalues * scale).tolist()
+        raise InputError(f"covariance is not positive semi-definite (eigenvalues {shown_values})", column=key)
+    return 0.5 * C + 0.5 * C.T
 
 
 @dataclass(frozen=True)
@@ -73,21 +86,21 @@ class Calibration:
 
     def __post_init__(self):
         if not isinstance(self.method, str) or not self.method:
-            raise InputError(f"must be a non-empty string, got {self.method!r}", column="method")
+            raise InputError(f"must be a non-empty string, got {shown(self.method)}", column="method")
         for key, check in (("boresight_deg", _vector), ("lever_arm_m", _vector),
                            ("boresight_cov_deg2", _covariance), ("lever_arm_cov_m2", _covariance)):
             arr = check(getattr(self, key), key)
             arr.setflags(write=False)
             object.__setattr__(self, key, arr)
-        if isinstance(self.sigma0, bool) or not isinstance(self.sigma0, (int, float, np.floating)) \
-                or not math.isfinite(self.sigma0) or self.sigma0 < 0:
-            raise InputError(f"must be a finite number >= 0, got {self.sigma0!r}", column="sigma0")
-        object.__setattr__(self, "sigma0", float(self.sigma0))
+        sigma0 = _numbers(self.sigma0, (), "sigma0", "a finite number >= 0")
+        if sigma0 < 0:
+            raise InputError(f"must be a finite number >= 0, got {shown(self.sigma0)}", column="sigma0")
+        object.__setattr__(self, "sigma0", float(sigma0))
         if isinstance(self.n_images, bool) or not isinstance(self.n_images, (int, np.integer)) or self.n_images < 0:
-            raise InputError(f"must be an integer >= 0, got {self.n_images!r}", column="n_images")
+            raise InputError(f"must be an integer >= 0, got {shown(self.n_images)}", column="n_images")
         object.__setattr__(self, "n_images", int(self.n_images))
         if not isinstance(self.converged, (bool, np.bool_)):
-            raise InputError(f"must be true or false, got {self.converged!r}", column="converged")
+            raise InputError(f"must be true or false, got {shown(self.converged)}", column="converged")
         object.__setattr__(self, "converged", bool(self.converged))
         if not isinstance(self.extra, Mapping):
             raise InputError("must be a mapping", column="extra")
@@ -121,7 +134,7 @@ def _jsonable(v):
 
 
 def write_calibration(path: str | Path, cal: Calibration) -> Path:
-    """Write calibration.json (indented, numbers with full precision). Returns the path."""
+    """Write calibration.json (indented, numbers with full precision), atomically. Returns the path."""
     data = {"method": cal.method, "boresight_deg": cal.boresight_deg.tolist(),
             "boresight_cov_deg2": cal.boresight_cov_deg2.tolist(), "lever_arm_m": cal.lever_arm_m.tolist(),
             "lever_arm_cov_m2": cal.lever_arm_cov_m2.tolist(), "sigma0": cal.sigma0, "n_images": cal.n_images,
@@ -131,7 +144,7 @@ def write_calibration(path: str | Path, cal: Calibration) -> Path:
         text = json.dumps(data, indent=2, default=_jsonable, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise InputError(f"calibration extra cannot be written as JSON: {exc}", file=path) from None
-    path.write_text(text + "\n", encoding="utf-8")
+    atomic_write_text(path, text + "\n")
     return path
 
 
@@ -152,8 +165,10 @@ def read_calibration(path: str | Path) -> Calibration:
         data = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON: {exc.msg}", file=path, line=exc.lineno) from None
-    except ValueError as exc:
+    except ValueError as exc:  # NaN or Infinity; an integer of more digits than Python converts
         raise InputError(f"invalid JSON: {exc}", file=path) from None
+    except RecursionError:
+        raise InputError("invalid JSON: arrays or objects nested too deeply", file=path) from None
     if not isinstance(data, dict):
         raise InputError("must be a JSON object", file=path, line=1)
     for key in _CORE:

@@ -31,10 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from iso.project.block import ATTITUDE_CONVENTIONS, BIAS_MODELS, GnssInsSettings, Mount, ProjectConfig
-from iso.errors import InputError
+from iso.errors import InputError, shown
+from iso.project.csvtable import MIN_SIGMA
 from iso.textio import read_text
 
 FORMAT_VERSION = "iso-project/1"
+#: Heights the local-frame origin may have, m (those of images and surveyed points: reader.HEIGHT_RANGE_M).
+ORIGIN_HEIGHT_RANGE_M = (-12_000.0, 100_000.0)
 _REQUIRED = object()
 
 _TOP_KEYS = ("format", "name", "frame", "camera", "cameras", "mount", "gnss_ins", "points", "observations")
@@ -152,22 +155,33 @@ class _Checker:
     def convert(self, v, path: str, kind: str):
         if kind == "str":
             if not isinstance(v, str) or not v.strip():
-                raise self.error(f"must be a non-empty string, got {v!r}", path)
+                raise self.error(f"must be a non-empty string, got {shown(v)}", path)
             return v.strip()
         if kind in ("float", "float>=0", "float>0"):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise self.error(f"must be a finite number, got {v!r}", path)
-            if (kind == "float>=0" and v < 0) or (kind == "float>0" and v <= 0):
-                raise self.error(f"must be {'>= 0' if kind == 'float>=0' else '> 0'}, got {v!r}", path)
-            return float(v)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise self.error(f"must be a finite number, got {shown(v)}", path)
+            try:
+                f = float(v)  # an integer beyond the float range (TOML integers are unbounded) overflows
+            except OverflowError:
+                f = float("inf")
+            if not np.isfinite(f):
+                raise self.error(f"must be a finite number, got {shown(v)}", path)
+            if (kind == "float>=0" and f < 0) or (kind == "float>0" and f <= 0):
+                raise self.error(f"must be {'>= 0' if kind == 'float>=0' else '> 0'}, got {shown(v)}", path)
+            if kind != "float" and 0 < f < MIN_SIGMA:  # the non-negative kinds are standard deviations
+                raise self.error(f"a standard deviation must be 0 or at least {MIN_SIGMA:g} (its weight "
+                                 f"1/sigma^2 must be a finite number), got {shown(v)}" if kind == "float>=0" else
+                                 f"must be > 0 and at least {MIN_SIGMA:g} (a standard deviation: its weight "
+                                 f"1/sigma^2 must be a finite number), got {shown(v)}", path)
+            return f
         if kind in ("vec3", "vec3>0"):
             if not isinstance(v, list) or len(v) != 3:
-                raise self.error(f"must be a list of 3 numbers, got {v!r}", path)
+                raise self.error(f"must be a list of 3 numbers, got {shown(v)}", path)
             out = np.array([self.convert(x, path, "float>0" if kind == "vec3>0" else "float") for x in v])
             return out
         if kind == "mat33":
             if not isinstance(v, list) or len(v) != 3 or not all(isinstance(r, list) and len(r) == 3 for r in v):
-                raise self.error(f"must be a 3x3 matrix (3 lists of 3 numbers), got {v!r}", path)
+                raise self.error(f"must be a 3x3 matrix (3 lists of 3 numbers), got {shown(v)}", path)
             return np.array([[self.convert(x, path, "float") for x in r] for r in v])
         raise AssertionError(kind)  # pragma: no cover  (a programming error, not input)
 
@@ -223,7 +237,7 @@ def _cameras(check: _Checker, data: dict):
         except InputError as err:
             raise check.relocate(err, prefix) from None
         if cameras[-1].name in [c.name for c in cameras[:-1]]:
-            raise check.error(f"camera name {cameras[-1].name!r} appears twice", f"{prefix}.name")
+            raise check.error(f"camera name {shown(cameras[-1].name)} appears twice", f"{prefix}.name")
     return tuple(cameras), "cameras" in data, own_mounts
 
 
@@ -252,11 +266,23 @@ def _origin(check: _Checker, frame: dict):
     if v == "auto":
         return "auto"
     if isinstance(v, str):
-        raise check.error(f'must be "auto" or [lat_deg, lon_deg, h_m], got {v!r}', "frame.origin")
+        raise check.error(f'must be "auto" or [lat_deg, lon_deg, h_m], got {shown(v)}', "frame.origin")
     lat, lon, h = check.convert(v, "frame.origin", "vec3")
     if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-        raise check.error(f"latitude must be in [-90, 90] and longitude in [-180, 180], got {v!r}", "frame.origin")
+        raise check.error(f"latitude must be in [-90, 90] and longitude in [-180, 180], got {shown(v)}", "frame.origin")
+    if not ORIGIN_HEIGHT_RANGE_M[0] <= h <= ORIGIN_HEIGHT_RANGE_M[1]:
+        raise check.error(f"the height h_m must be in [{ORIGIN_HEIGHT_RANGE_M[0]:g}, {ORIGIN_HEIGHT_RANGE_M[1]:g}] m "
+                          f"(ellipsoidal), got {shown(v)}", "frame.origin")
     return (float(lat), float(lon), float(h))
+
+
+def _long_number_line(text: str) -> int | None:
+    """The line of the first run of more digits than Python converts to an integer, for the message."""
+    import sys
+
+    limit = sys.get_int_max_str_digits()
+    found = re.search(r"\d{%d,}" % (limit + 1), text) if limit else None
+    return None if found is None else text.count("\n", 0, found.start()) + 1
 
 
 def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
@@ -269,11 +295,15 @@ def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
         found = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
         message = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc)) or "invalid TOML"
         raise InputError(f"invalid TOML: {message}", file=path, line=int(found.group(1)) if found else None) from None
+    except ValueError as exc:  # an integer of more digits than Python converts (sys.get_int_max_str_digits)
+        raise InputError(f"invalid TOML: {exc}", file=path, line=_long_number_line(text)) from None
+    except RecursionError:
+        raise InputError("invalid TOML: arrays or tables nested too deeply", file=path) from None
     check = _Checker(path, text)
     check.no_unknown(data, "", _TOP_KEYS)
     fmt = check.value(data, "", "format", "str")
     if fmt != FORMAT_VERSION:
-        raise check.error(f"unsupported format {fmt!r}; this iso reads {FORMAT_VERSION!r}", "format")
+        raise check.error(f"unsupported format {shown(fmt)}; this iso reads {FORMAT_VERSION!r}", "format")
     name = check.value(data, "", "name", "str", path.resolve().parent.name or "project")
     frame = check.table(data, "frame", _TABLE_KEYS["frame"])
     cameras, several, own_mounts = _cameras(check, data)
@@ -290,10 +320,11 @@ def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
         mount_rec = mounts[0]
     attitude = check.value(gnss, "gnss_ins", "attitude", "str")
     if attitude not in ATTITUDE_CONVENTIONS:
-        raise check.error(f"must be one of {', '.join(ATTITUDE_CONVENTIONS)}, got {attitude!r}", "gnss_ins.attitude")
+        raise check.error(f"must be one of {', '.join(ATTITUDE_CONVENTIONS)}, got {shown(attitude)}",
+                          "gnss_ins.attitude")
     bias = check.value(gnss, "gnss_ins", "attitude_bias", "str", defaults.attitude_bias)
     if bias not in BIAS_MODELS:
-        raise check.error(f"must be one of {', '.join(BIAS_MODELS)}, got {bias!r}", "gnss_ins.attitude_bias")
+        raise check.error(f"must be one of {', '.join(BIAS_MODELS)}, got {shown(bias)}", "gnss_ins.attitude_bias")
     gnss_rec = GnssInsSettings(
         position_crs=check.crs(gnss, "gnss_ins", "position_crs"),
         attitude=attitude,
@@ -307,7 +338,7 @@ def read_project_toml(path: str | Path) -> tuple[ProjectConfig, bool]:
                                                       "float>=0", defaults.attitude_bias_walk_deg_per_sqrt_s))
     height = check.value(points, "points", "height", "str", "ellipsoidal")
     if height != "ellipsoidal":
-        raise check.error(f'iso-project/1 takes ellipsoidal heights only ("ellipsoidal"), got {height!r}',
+        raise check.error(f'iso-project/1 takes ellipsoidal heights only ("ellipsoidal"), got {shown(height)}',
                           "points.height")
     config = ProjectConfig(
         name=name, cameras=cameras, mount=mount_rec, gnss_ins=gnss_rec, origin=_origin(check, frame),

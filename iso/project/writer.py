@@ -26,6 +26,7 @@ import numpy as np
 
 from iso.project.block import Block, ProjectConfig
 from iso.errors import InputError
+from iso.textio import atomic_write_text
 from iso.project.csvtable import write_csv
 from iso.project.reader import SIGMA_XYZ, XYZ, attitude_columns, exposures_from_times
 from iso.project.tomlconfig import FORMAT_VERSION
@@ -175,7 +176,8 @@ def write_project(folder: str | Path, block: Block, *, overwrite: bool = False) 
     """Write ``block`` as a project folder; returns the folder.
 
     The folder is created if needed. An existing non-empty folder is refused (InputError) unless ``overwrite``;
-    then the four project files are replaced and any other file (e.g. ``truth/``) is left as it is.
+    then the four project files are replaced and any other file (e.g. ``truth/``) is left as it is. Each file is
+    written atomically (:func:`iso.textio.atomic_output`), after every file's content has been computed.
     """
     folder = Path(folder)
     if folder.exists():
@@ -184,16 +186,17 @@ def write_project(folder: str | Path, block: Block, *, overwrite: bool = False) 
         if any(folder.iterdir()) and not overwrite:
             raise InputError("folder is not empty; refusing to overwrite it (overwrite=True replaces the project "
                              "files)", file=folder)
-    folder.mkdir(parents=True, exist_ok=True)
     config = block.config
-    with open(folder / "project.toml", "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(project_toml_text(block))
-    header, columns = _image_table(block)
-    write_csv(folder / "images.csv", header, columns,
-              [f"x, y, z in {config.gnss_ins.position_crs}; attitude {config.gnss_ins.attitude}"])
-    header, columns = _points_table(block)
-    write_csv(folder / "points.csv", header, columns, [f"x, y, z in {config.points_crs}, ellipsoidal heights"])
-    header, columns = _observations_table(block)
-    write_csv(folder / "observations.csv", header, columns,
-              ["pixels: col right, row down, (0, 0) at the centre of the top-left pixel"])
+    # Every file's content first (the CRS conversions may fail), then the files, each atomically: an error leaves
+    # the earlier project as it was, and a kill leaves each file whole (old or new).
+    toml = project_toml_text(block)
+    tables = [("images.csv", _image_table(block),
+               [f"x, y, z in {config.gnss_ins.position_crs}; attitude {config.gnss_ins.attitude}"]),
+              ("points.csv", _points_table(block), [f"x, y, z in {config.points_crs}, ellipsoidal heights"]),
+              ("observations.csv", _observations_table(block),
+               ["pixels: col right, row down, (0, 0) at the centre of the top-left pixel"])]
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(folder / "project.toml", toml)
+    for name, (header, columns), comments in tables:
+        write_csv(folder / name, header, columns, comments)
     return folder

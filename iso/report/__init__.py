@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from iso.errors import InputError
+from iso.textio import atomic_write_bytes, atomic_write_text
 from iso.report.data import FORMAT, calibration_report, clean, comparison_report, georef_report
 
 __all__ = ["FORMAT", "calibration_report", "comparison_report", "georef_report", "read_report_data",
@@ -32,7 +33,7 @@ def write_report(out_dir, data: dict, *, figures: bool = True) -> dict[str, Path
     out.mkdir(parents=True, exist_ok=True)
     data = clean(data)
     paths = {"json": out / "report.json"}
-    paths["json"].write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    atomic_write_text(paths["json"], json.dumps(data, indent=1, allow_nan=False) + "\n")
     pngs = {}
     if figures:
         from iso.report.figures import render_all
@@ -42,12 +43,12 @@ def write_report(out_dir, data: dict, *, figures: bool = True) -> dict[str, Path
         fdir.mkdir(exist_ok=True)
         for fid, png in pngs.items():
             p = fdir / f"{fid}.png"
-            p.write_bytes(png)
+            atomic_write_bytes(p, png)
             paths[f"figure:{fid}"] = p
     paths["md"] = out / "report.md"
-    paths["md"].write_text(markdown(data, pngs), encoding="utf-8")
+    atomic_write_text(paths["md"], markdown(data, pngs))
     paths["html"] = out / "report.html"
-    paths["html"].write_text(html_page(data, pngs), encoding="utf-8")
+    atomic_write_text(paths["html"], html_page(data, pngs))
     return paths
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from iso.errors import InputError
+from iso.textio import atomic_output
 from iso.simulate.plan import curvature_drop_m
 from iso.simulate.settings import TerrainSettings
 
@@ -118,6 +119,8 @@ def _smooth_field(ny: int, nx: int, wavelength_cells: float, rng: np.random.Gene
 
 # ----------------------------------------------------------------------------------------------------- PLY
 _FACE_DTYPE = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
+#: Bytes within which a PLY header must end.
+_PLY_MAX_HEADER_BYTES = 1 << 20
 
 
 def write_ply(path: str | Path, vertices: np.ndarray, faces: np.ndarray, comments=()) -> None:
@@ -130,22 +133,59 @@ def write_ply(path: str | Path, vertices: np.ndarray, faces: np.ndarray, comment
     header += [f"comment {c}" for c in comments]
     header += [f"element vertex {len(vertices)}", "property double x", "property double y", "property double z",
                f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header"]
-    with open(path, "wb") as fh:
+    with atomic_output(path, "wb") as fh:
         fh.write(("\n".join(header) + "\n").encode("ascii"))
         fh.write(vertices.tobytes())
         fh.write(face_rows.tobytes())
 
 
 def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Read back what :func:`write_ply` writes: (vertices (N, 3), faces (M, 3), comments)."""
-    data = Path(path).read_bytes()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
-    lines = data[:end].decode("ascii").splitlines()
-    if lines[:2] != ["ply", "format binary_little_endian 1.0"]:
-        raise InputError("not a binary little-endian PLY file", file=path)
+    """Read back what :func:`write_ply` writes: (vertices (N, 3), faces (M, 3), comments). Anything else -- another
+    PLY layout, a truncated file, face indices outside the vertices -- is an InputError naming the file."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=path) from None
+    marker = b"end_header\n"
+    at = data.find(marker, 0, _PLY_MAX_HEADER_BYTES)
+    if not data.startswith(b"ply\n") or at < 0:
+        raise InputError("not a PLY file (no 'ply' ... 'end_header' header)", file=path, line=1)
+    end = at + len(marker)
+    try:
+        lines = data[:end].decode("ascii").splitlines()
+    except UnicodeDecodeError:
+        raise InputError("the PLY header is not ASCII text", file=path) from None
     comments = [ln[len("comment "):] for ln in lines if ln.startswith("comment ")]
-    counts = {ln.split()[1]: int(ln.split()[2]) for ln in lines if ln.startswith("element ")}
-    n_v, n_f = counts["vertex"], counts["face"]
+    layout = [ln for ln in lines if not ln.startswith("comment ")]
+    expected = ["ply", "format binary_little_endian 1.0", None, "property double x", "property double y",
+                "property double z", None, "property list uchar int vertex_indices", "end_header"]
+    counts = []
+    if len(layout) == len(expected):
+        for got, want, kind in zip(layout, expected, ("", "", "vertex", "", "", "", "face", "", "")):
+            if want is None:
+                parts = got.split()
+                if len(parts) != 3 or parts[:2] != ["element", kind] or not parts[2].isascii() \
+                        or not parts[2].isdigit():
+                    break
+                counts.append(int(parts[2]))
+            elif got != want:
+                break
+    if len(counts) != 2:
+        raise InputError("not the PLY layout iso writes (binary little-endian, double x y z vertices, uchar/int "
+                         "triangles)", file=path)
+    n_v, n_f = counts
+    size = end + 24 * n_v + _FACE_DTYPE.itemsize * n_f
+    if len(data) != size:
+        raise InputError(f"the file has {len(data)} bytes; its header ({n_v} vertices, {n_f} faces) needs {size}"
+                         f"{' (truncated?)' if len(data) < size else ''}", file=path)
     vertices = np.frombuffer(data, dtype="<f8", count=3 * n_v, offset=end).reshape(n_v, 3)
-    faces = np.frombuffer(data, dtype=_FACE_DTYPE, count=n_f, offset=end + 24 * n_v)["v"]
-    return vertices.copy(), faces.astype(np.int64), comments
+    rows = np.frombuffer(data, dtype=_FACE_DTYPE, count=n_f, offset=end + 24 * n_v)
+    faces = rows["v"].astype(np.int64)
+    if np.any(rows["n"] != 3):
+        raise InputError("a face is not a triangle", file=path)
+    if n_f and (faces.min() < 0 or faces.max() >= n_v):
+        raise InputError(f"face indices outside the {n_v} vertices", file=path)
+    if not np.all(np.isfinite(vertices)):
+        raise InputError("a vertex is not finite", file=path)
+    return vertices.copy(), faces, comments

@@ -36,7 +36,8 @@ import numpy as np
 import re
 import tomllib
 
-from iso.errors import InputError
+from iso.errors import InputError, shown
+from iso.textio import atomic_write_text, read_text
 from iso.project import write_project
 from iso.project.csvtable import write_csv
 from iso.geometry.rotations import check_rotation, opk_deg_from_rot
@@ -171,9 +172,10 @@ def write_truth(folder: str | Path, flight: SimulatedFlight) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     s, truth, block, frame = flight.settings, flight.truth, flight.block, flight.block.frame
     out_crs, pts_crs = block.config.report_crs, s.site.points_crs
-    (folder / "truth.toml").write_text(
+    atomic_write_text(
+        folder / "truth.toml",
         "# What really happened in this simulated flight (iso simulate). Angles in degrees, lengths in metres.\n"
-        + toml_text(truth_document(flight), _TOML_COMMENTS), encoding="utf-8", newline="\n")
+        + toml_text(truth_document(flight), _TOML_COMMENTS))
 
     C = np.reshape(frame.crs_from_local(out_crs, truth.C_l), (-1, 3))
     R_c2g = np.swapaxes(np.reshape(frame.R_crs2l(out_crs, C), (-1, 3, 3)), -1, -2) @ truth.R_c2l
@@ -213,14 +215,34 @@ def write_truth(folder: str | Path, flight: SimulatedFlight) -> Path:
 
 
 def read_truth_toml(truth_folder: str | Path) -> dict:
-    """``truth.toml`` of a ``truth/`` folder, parsed (InputError if missing or not TOML)."""
+    """``truth.toml`` of a ``truth/`` folder, parsed (InputError if missing, not UTF-8 or not TOML)."""
     path = Path(truth_folder) / "truth.toml"
     if not path.is_file():
         raise InputError("missing file", file=path)
+    text = read_text(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"invalid TOML: {exc}", file=path) from None
+    except (ValueError, RecursionError) as exc:  # an integer of too many digits; nesting too deep
+        raise InputError(f"invalid TOML: {type(exc).__name__}: {exc}", file=path) from None
+
+
+def _truth_numbers(path: Path, value, shape: tuple[int, ...], key: str) -> np.ndarray:
+    """``value`` of truth.toml as finite floats of ``shape`` (no text, no booleans), else InputError at ``key``."""
+    def ok(v) -> bool:
+        if isinstance(v, list):
+            return all(ok(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < float("inf")
+
+    try:
+        arr = np.asarray(value, dtype=float) if ok(value) else None
+    except (ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.shape != shape or not np.all(np.isfinite(arr)):
+        what = "3 finite numbers" if shape == (3,) else "a 3x3 matrix of finite numbers"
+        raise InputError(f"must be {what}, got {shown(value)}", file=path, column=key)
+    return arr
 
 
 def read_camera_truth(truth_folder: str | Path, camera_names=None) -> tuple[CameraTruth, ...]:
@@ -233,20 +255,28 @@ def read_camera_truth(truth_folder: str | Path, camera_names=None) -> tuple[Came
     def vec(table: dict, key: str, where: str) -> np.ndarray:
         if key not in table:
             raise InputError("missing key", file=path, column=f"{where}{key}")
-        v = np.asarray(table[key], dtype=float)
-        if v.shape != (3,) or not np.all(np.isfinite(v)):
-            raise InputError("must be 3 finite numbers", file=path, column=f"{where}{key}")
-        return v
+        return _truth_numbers(path, table[key], (3,), f"{where}{key}")
 
-    def camera(name: str, table: dict, where: str) -> CameraTruth:
-        R = check_rotation(np.asarray(table.get("mount_nominal", np.eye(3)), dtype=float), f"{where}mount_nominal")
-        return CameraTruth(name, str(table.get("mount", "")), R, vec(table, "boresight_deg", where),
-                           vec(table, "lever_arm_m", where))
+    def camera(name: str, table, where: str) -> CameraTruth:
+        if not isinstance(table, dict):
+            raise InputError(f"must be a table, got {shown(table)}", file=path, column=where.rstrip(".") or None)
+        R = _truth_numbers(path, table.get("mount_nominal", np.eye(3).tolist()), (3, 3), f"{where}mount_nominal")
+        try:
+            R = check_rotation(R, f"{where}mount_nominal")
+        except InputError as err:
+            raise InputError(err.message, file=path, column=f"{where}mount_nominal") from None
+        mount = table.get("mount", "")
+        if not isinstance(mount, str):
+            raise InputError(f"must be a text, got {shown(mount)}", file=path, column=f"{where}mount")
+        return CameraTruth(name, mount, R, vec(table, "boresight_deg", where), vec(table, "lever_arm_m", where))
 
     tables = doc.get("cameras")
     if not tables:
         name = camera_names[0] if camera_names else "main"
         return (camera(name, doc, ""),)
+    if not isinstance(tables, dict):
+        raise InputError(f"must be a table of [cameras.<name>] tables, got {shown(tables)}", file=path,
+                         column="cameras")
     names = list(camera_names) if camera_names is not None else list(tables)
     missing = [n for n in names if n not in tables]
     if missing:
@@ -256,7 +286,9 @@ def read_camera_truth(truth_folder: str | Path, camera_names=None) -> tuple[Came
 
 def read_gnss_offset_m(truth_folder: str | Path) -> np.ndarray:
     """The block-wide GNSS offset of ``truth.toml`` (east, north, up, m; 0 when it has none)."""
-    return np.asarray(read_truth_toml(truth_folder).get("gnss_offset_m", [0.0, 0.0, 0.0]), dtype=float)
+    path = Path(truth_folder) / "truth.toml"
+    return _truth_numbers(path, read_truth_toml(truth_folder).get("gnss_offset_m", [0.0, 0.0, 0.0]), (3,),
+                          "gnss_offset_m")
 
 
 def write_flight(folder: str | Path, flight: SimulatedFlight, *, overwrite: bool = False) -> Path:
