@@ -165,7 +165,7 @@ def summary_text(block, result, *, status: str | None = None) -> str:
 
 
 def write_results(out_dir, block, result, *, camera: str | None = None, calibration_extra: dict | None = None,
-                  status: str | None = None, summary: bool = True) -> list:
+                  status: str | None = None, summary: bool = True, checks: bool = True) -> list:
     """Write eo.csv, calibration.json (one per camera if several: calibration_<camera>.json) and summary.txt into
     ``out_dir`` (created if needed). Returns the paths written.
 
@@ -173,7 +173,7 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     calibration file (e.g. ``accepted_misfit``). (With a robust kernel :meth:`AdjustmentResult.to_calibration` says
     so, ``robust_kernel``, with the plain least-squares ``chi2_gaussian`` beside the robust cost's chi2.)
     ``status``: a line of the summary (:func:`summary_text`). ``summary=False``: no summary.txt (a command that
-    writes its own summary)."""
+    writes its own summary). ``checks``: also flagged.csv and reliability.csv (:func:`write_checks`)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -196,7 +196,8 @@ def write_results(out_dir, block, result, *, camera: str | None = None, calibrat
     else:
         for m in result.mounts:
             paths.append(write_calibration(out / f"calibration_{m.camera}.json", calibration(m.camera)))
-    paths += write_checks(out, block, result)
+    if checks:
+        paths += write_checks(out, block, result)
     if summary:
         path = out / "summary.txt"
         atomic_write_text(path, summary_text(block, result, status=status) + "\n")
@@ -215,9 +216,12 @@ def _fmt(v: float) -> str:
     return "" if v is None or not np.isfinite(v) else f"{v:.6g}"
 
 
-def flagged_rows(result) -> list:
-    """The rows of flagged.csv, as text, for ``result`` (empty without snooping)."""
+def flagged_rows(result, block=None) -> list:
+    """The rows of flagged.csv, as text, for ``result`` (empty without snooping); ``block``: the adjusted block,
+    whose observations know their line in observations.csv (without it, or for a block not read from a file, the
+    line is that of a file with one header line)."""
     snooped = getattr(result, "snooping", None)
+    lines = None if block is None else getattr(block.observations, "line", None)
     if snooped is None:
         return []
     rows = []
@@ -225,7 +229,9 @@ def flagged_rows(result) -> list:
     items += [(r, "kept (a GNSS/INS record is never removed)") for r in snooped.flagged_records]
     for r, action in items:
         res = list(r.residual) + [float("nan")] * (3 - len(r.residual))
-        obs_row = str(r.row + 2) if r.kind.startswith("projection") else ""  # line in observations.csv (header 1)
+        obs_row = ""
+        if r.kind.startswith("projection"):
+            obs_row = str(int(lines[r.row]) if lines is not None else r.row + 2)  # its line in observations.csv
         rows.append([str(r.round), action, r.kind, r.image, r.point, obs_row, _fmt(r.statistic), str(r.rank),
                      _fmt(r.p_value), _fmt(r.w), *(_fmt(v) for v in res), _UNIT[r.kind], _fmt(r.redundancy),
                      _fmt(r.mdb)])
@@ -261,7 +267,7 @@ def write_checks(out_dir, block, result) -> list:
     out = Path(out_dir)
     paths = []
     if getattr(result, "snooping", None) is not None:
-        rows = flagged_rows(result)
+        rows = flagged_rows(result, block)
         columns = [list(c) for c in zip(*rows)] if rows else [[] for _ in FLAGGED_COLUMNS]
         write_csv(out / "flagged.csv", FLAGGED_COLUMNS, columns, comments=[
             "measurements data snooping removed (Baarda's test, alpha "

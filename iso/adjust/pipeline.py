@@ -131,6 +131,10 @@ def _recover(layout, solution, options, boresight0):
     return cov, cross, cov_extra
 
 
+#: Passes of data snooping and variance components together (each pass snoops the input with the sigmas the last
+#: one estimated): the set removed settles in two or three.
+MAX_SNOOP_PASSES = 4
+
 #: How many of the largest residuals a failure names.
 N_LARGEST = 5
 
@@ -342,7 +346,7 @@ def adjust_checked(block, calibration=None, options: AdjustOptions | None = None
     if not options.snoop and not options.estimate_sigmas:
         return adjust_block(block, calibration, options)
     from iso.adjust.reliability import snoop as _snoop
-    from iso.adjust.variance import estimate_sigmas, one_round
+    from iso.adjust.variance import estimate_sigmas, one_round, rebased, scaled
 
     say = None if options.quiet else (lambda text: print(f"iso adjust: {text}", file=sys.stderr, flush=True))
     tested = _replace(options, measurement_tests=True, snoop=False, estimate_sigmas=None)
@@ -354,18 +358,23 @@ def adjust_checked(block, calibration=None, options: AdjustOptions | None = None
         result, current, rows = adjust_block(block, calibration, tested), block, np.arange(len(block.observations))
     variance = None
     if options.estimate_sigmas == "apply":
-        variance = estimate_sigmas(current, calibration, _replace(tested, a_posteriori=False), progress=say)
+        plain = _replace(tested, a_posteriori=False)
+        variance = estimate_sigmas(current, calibration, plain, progress=say)
         result, current = variance.result, variance.block
-        if options.snoop:  # with the real sigmas, the test may see what it could not (or no longer see)
-            again = _snoop(current, calibration, _replace(tested, a_posteriori=False), progress=say)
-            rows = rows[again.original_rows]
-            snooped = _replace(snooped, removed=snooped.removed + tuple(
-                _replace(r, round=r.round + snooped.rounds, row=int(snooped.original_rows[r.row]))
-                for r in again.removed if r.kind.startswith("projection")) + tuple(
-                r for r in again.removed if not r.kind.startswith("projection")),
-                rounds=snooped.rounds + again.rounds, clean=again.clean, block=again.block,
-                flagged_records=again.flagged_records, original_rows=rows)
+        # the first snooping ran with the declared sigmas: snoop the input again with the estimated ones (what it
+        # removed with wrong sigmas comes back) and estimate again on what that keeps, until the set removed settles
+        previous = None if snooped is None else {r.row for r in snooped.removed}
+        for _ in range(MAX_SNOOP_PASSES - 1 if options.snoop else 0):
+            factors = {c.name: c.factor for c in variance.components if c.estimated_ok}
+            snooped = _snoop(scaled(block, factors), calibration, plain, progress=say)
+            rows = snooped.original_rows
+            again = estimate_sigmas(snooped.block, calibration, plain, progress=say)
+            variance = rebased(again, factors)
             result = again.result
+            now = {r.row for r in snooped.removed}
+            if now == previous:
+                break
+            previous = now
         if options.a_posteriori:
             result = result.scaled_by_sigma0()
     elif options.estimate_sigmas == "report":

@@ -24,8 +24,8 @@ no direction is *uncontrolled*, reported and never tested.
 rule of a round: an image measurement goes when it is rejected and its test is the most significant (smallest
 p-value) of the rejected ones both of its image and of its ground point (a blunder inflates the residuals of the
 measurements that share its image or its point; those stay and are tested again). A GCP whose surveyed coordinate
-is rejected while none of its image measurements is, and is the most significant of the round, becomes a check
-point. GNSS and INS records are tested and
+is rejected, more significantly than any image measurement of the round, becomes a check point (one per round, the
+most significant; while blunders inflate every residual, the image measurements go first). GNSS and INS records are tested and
 reported, never removed (a record is the flight, not a measurement to drop).
 
 The tested measurements are the image measurements (2 components, pixels), the GNSS positions (3, m), the INS
@@ -116,14 +116,24 @@ def chi2_quantile(p: float, dof: int) -> float:
 
 
 def noncentral_chi2_sf(x: float, dof: int, lam: float) -> float:
-    """P(chi'2_dof(lam) > x): the Poisson mixture of central chi-squares with dof + 2k degrees of freedom."""
-    total, k, weight = 0.0, 0, math.exp(-lam / 2.0)
-    while True:
-        total += weight * _chi2_sf_scalar(x, dof + 2 * k)
-        k += 1
-        weight *= (lam / 2.0) / k
-        if k > lam / 2.0 + 10 and weight < 1e-16:
-            return total
+    """P(chi'2_dof(lam) > x): the Poisson mixture of central chi-squares with dof + 2k degrees of freedom, the
+    Poisson weights in logs and summed outward from their mode (no underflow for a large ``lam``)."""
+    h = lam / 2.0
+    mode = int(h)
+
+    def weight(k: int) -> float:
+        return math.exp(-h + (k * math.log(h) if h > 0 else 0.0) - math.lgamma(k + 1)) if h > 0 else float(k == 0)
+
+    total = 0.0
+    for step in (1, -1):
+        k = mode if step == 1 else mode - 1
+        while k >= 0:
+            w = weight(k)
+            total += w * _chi2_sf_scalar(x, dof + 2 * k)
+            if w < 1e-17 and abs(k - h) > 10.0:
+                break
+            k += step
+    return total
 
 
 @lru_cache(maxsize=64)
@@ -406,7 +416,7 @@ def _without(block, drop_rows: np.ndarray, demote_points: list):
     keep = np.ones(len(obs), dtype=bool)
     keep[drop_rows] = False
     obs = replace(obs, image_index=obs.image_index[keep], point_id=obs.point_id[keep], uv_px=obs.uv_px[keep],
-                  sigma_px=obs.sigma_px[keep])
+                  sigma_px=obs.sigma_px[keep], line=None if obs.line is None else obs.line[keep])
     pts = block.points
     if demote_points:
         role = pts.role.copy()
@@ -482,14 +492,19 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         go = (_most_significant(score, np.where(proj, t.image, -1), image_measure)
               & _most_significant(score, np.where(proj, t.point, ""), image_measure))
         demote = []
-        # a GCP's coordinate goes only when none of its image measurements is rejected (else they are the suspects)
-        suspect_points = set(t.point[image_measure].tolist())
-        gcp_coord &= ~np.isin(t.point, np.array(sorted(suspect_points), dtype=object))
+        # a GCP's surveyed coordinate goes when its test is more significant than that of every rejected image
+        # measurement of the round (else those are the suspects); the most significant such GCP of the round
         if gcp_coord.any():
-            worst = int(np.flatnonzero(gcp_coord)[np.argmax(score[gcp_coord])])
-            if not image_measure.any() or score[worst] >= score[image_measure].max():
+            point_best: dict = {}
+            for n in np.flatnonzero(image_measure).tolist():
+                point_best[t.point[n]] = max(point_best.get(t.point[n], -np.inf), score[n])
+            top = score[image_measure].max() if image_measure.any() else -np.inf
+            cand = [n for n in np.flatnonzero(gcp_coord).tolist() if score[n] > point_best.get(t.point[n], -np.inf)
+                    and score[n] > top]  # while blunders inflate everything, image measurements go first
+            if cand:
+                worst = max(cand, key=lambda n: score[n])
                 demote = [str(t.point[worst])]
-                go[:] = False
+                go &= t.point != t.point[worst]  # its image measurements stay (they go with the point's role)
                 removed.append(_removed(rounds, t, worst, current, None))
         rows = t.record[go]
         n_image_removed = sum(r.kind.startswith("projection") for r in removed) + len(rows)
@@ -509,6 +524,11 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
                                                                       if demote else ""))
         current, keep = _without(current, rows, demote)
         original_rows = original_rows[keep]
+    else:  # the rounds ran out after a removal: the result must be that of the block as it now is
+        result = adjust(current, calibration, options)
+        clean = not (result.measurement_tests.rejected
+                     & np.isin(result.measurement_tests.kind.astype(str), ["projection_gcp", "projection_tie",
+                                                                          "gcp_prior"])).any()
     t = result.measurement_tests
     flagged = tuple(_removed(rounds, t, n, current, int(t.record[n]))
                     for n in np.flatnonzero(t.rejected & np.isin(t.kind.astype(str), ["gnss", "attitude"])))

@@ -14,8 +14,12 @@ sigmas are scaled by ``s_g``, the block adjusted again, until every factor is wi
 The groups: the image measurements of each camera (both components, GCP and tie points), the GNSS positions per
 axis of the local frame (east, north, up), the INS attitudes per axis (the project's angle columns, through the
 nominal mount: exact for 'axes' noise on a nadir, forward or side mount, first order otherwise), and the GCP
-coordinates. A group with less than :data:`MIN_GROUP_REDUNDANCY` of redundancy cannot be estimated (its factor
-would be noise): it keeps its declared sigmas and says so.
+coordinates. A group with less than :data:`MIN_GROUP_REDUNDANCY` of redundancy, or whose components the others
+hardly check (mean redundancy number below :data:`MIN_MEAN_REDUNDANCY`), cannot be estimated (its factor would be
+noise): it keeps its declared sigmas and says so; which groups are estimated is decided in the first round, and a
+group the iteration takes below those bounds is dropped and the rest estimated again.
+The standard error shown, ``factor / sqrt(2 r)``, is that of one round when the sigmas are right (an upper bound:
+``Var(sum e^2) = 2 tr(Q_g^2) <= 2 tr(Q_g)``).
 """
 
 from __future__ import annotations
@@ -36,6 +40,10 @@ MAX_ITERATIONS = 12
 #: A group needs this much redundancy (sum of its redundancy numbers) for its sigma to be estimated: the relative
 #: standard error of s_g is about 1 / sqrt(2 r), 16 % at 20.
 MIN_GROUP_REDUNDANCY = 20.0
+#: ... and a mean redundancy number of at least this per component: a group the other measurements hardly check
+#: (the INS roll and pitch of a block with GCPs, the GCP coordinates themselves: 0.2 each) has residuals that are
+#: mostly the others' errors, and its factor scatters far beyond ``1 / sqrt(2 r)`` in the iteration.
+MIN_MEAN_REDUNDANCY = 0.5
 _LOCAL_AXES = ("east", "north", "up")
 
 
@@ -143,52 +151,71 @@ def _groups(block, tests) -> list:
     return out, col
 
 
-def estimate_factors(block, tests) -> list:
-    """One round: ``[(name, unit, n, redundancy, s_g (nan if not estimable), declared median)]``."""
+def estimable(n: int, redundancy: float) -> bool:
+    """Whether a group of ``n`` residual components with that total redundancy can have its sigma estimated."""
+    return redundancy >= MIN_GROUP_REDUNDANCY and redundancy >= MIN_MEAN_REDUNDANCY * n
+
+
+def estimate_factors(block, tests, only=None) -> list:
+    """One round: ``[(name, unit, n, redundancy, s_g (nan if not estimable), declared median)]``; ``only``: the
+    names to estimate (decided once, in the first round), or None (those :func:`estimable` now)."""
     groups, _ = _groups(block, tests)
     out = []
     e2 = tests.whitened ** 2
     r = tests.redundancy
     for name, unit, sel, sig in groups:
+        n = int(sel.sum())
         red = float(np.nansum(r[sel]))
-        s = float(np.sqrt(np.nansum(e2[sel]) / red)) if red >= MIN_GROUP_REDUNDANCY else float("nan")
-        out.append((name, unit, int(sel.sum()), red, s, float(np.nanmedian(sig[sel]))))
+        ok = estimable(n, red) if only is None else name in only
+        s = float(np.sqrt(np.nansum(e2[sel]) / red)) if ok and red > 0 else float("nan")
+        out.append((name, unit, n, red, s, float(np.nanmedian(sig[sel]))))
     return out
 
 
-def _scaled(block, tests, factors: dict):
-    """The block with each estimable group's sigmas multiplied by its factor."""
-    groups, col = _groups(block, tests)
+def scaled(block, factors: dict):
+    """The block with each group's sigmas multiplied by its factor (``{group name: factor}``, the names of
+    :class:`VarianceComponent`; nan or missing: unchanged)."""
     imgs, obs, pts = block.images, block.observations, block.points
     sigma_px = np.array(obs.sigma_px, dtype=float)
     sigma_pos = np.array(imgs.sigma_position_m, dtype=float)
     sigma_att = np.array(imgs.sigma_attitude_deg, dtype=float)
     sigma_pts = np.array(pts.sigma_m, dtype=float)
     cams = np.asarray(imgs.camera)[obs.image_index]
-    for name, _, sel, _ in groups:
-        s = factors.get(name)
+    names = [cam.name for cam in block.config.cameras]
+    for name, s in factors.items():
         if s is None or not np.isfinite(s):
             continue
         what, _, sub = name.partition(":")
         if what == "image":
-            c = [cam.name for cam in block.config.cameras].index(sub)
-            sigma_px[cams == c] *= s
+            sigma_px[cams == names.index(sub)] *= s
         elif what == "gnss":
             sigma_pos[:, _LOCAL_AXES.index(sub)] *= s
         elif what == "ins":
-            j = list(CONVENTION_COLUMNS[block.config.gnss_ins.attitude]).index(sub)
-            sigma_att[:, j] *= s
+            sigma_att[:, list(CONVENTION_COLUMNS[block.config.gnss_ins.attitude]).index(sub)] *= s
         elif what == "gcp":
-            gcp = pts.mask("gcp")
-            sigma_pts[gcp] *= s
+            sigma_pts[pts.mask("gcp")] *= s
+        else:
+            raise InputError(f"unknown variance-component group {name!r}")
     return replace(block, observations=replace(obs, sigma_px=sigma_px),
                    images=replace(imgs, sigma_position_m=sigma_pos, sigma_attitude_deg=sigma_att),
                    points=replace(pts, sigma_m=sigma_pts))
 
 
-def _components(block, tests, total: dict, rounds) -> tuple:
+def rebased(variance: VarianceResult, factors: dict) -> VarianceResult:
+    """``variance`` estimated on a block whose sigmas were already ``factors`` times the declared ones, expressed
+    against the declared sigmas (the factors multiplied)."""
     comps = []
-    for name, unit, n, red, s, declared in estimate_factors(block, tests):
+    for c in variance.components:
+        f0 = factors.get(c.name, 1.0)
+        f0 = 1.0 if f0 is None or not np.isfinite(f0) else f0
+        comps.append(replace(c, factor=c.factor * f0, sigma_of_factor=c.sigma_of_factor * f0,
+                             declared=c.declared / f0, estimated=c.estimated))
+    return replace(variance, components=tuple(comps))
+
+
+def _components(block, tests, total: dict, rounds, chosen=None) -> tuple:
+    comps = []
+    for name, unit, n, red, s, declared in estimate_factors(block, tests, chosen):
         f = total.get(name, 1.0) if np.isfinite(s) else float("nan")
         last_red = next((r for nm, _, _, r, _, _ in rounds if nm == name), red)
         comps.append(VarianceComponent(name=name, n=n, redundancy=last_red, factor=f,
@@ -225,26 +252,35 @@ def estimate_sigmas(block, calibration=None, options=None, *, apply: bool = True
                          column="robust")
     if options.a_posteriori:
         options = replace(options, a_posteriori=False)  # the factors replace the common one
-    current = block
-    first = result = adjust(current, calibration, options)
-    total = {}
-    converged = False
-    it = 0
-    rounds = []
-    for it in range(1, max_iterations + 1):
-        rounds = estimate_factors(current, result.measurement_tests)
-        step = {name: s for name, _, _, _, s, _ in rounds if np.isfinite(s)}
-        settled = {name: max(CONVERGED_RELATIVE, SETTLED_FRACTION / np.sqrt(2.0 * red))
-                   for name, _, _, red, s, _ in rounds if np.isfinite(s)}
-        if progress:
-            progress(f"variance components, iteration {it}: " + ", ".join(f"{k} {v:.3f}" for k, v in step.items()))
-        if all(abs(s - 1.0) < settled[k] for k, s in step.items()):
-            converged = True
+    first = adjust(block, calibration, options)
+    chosen = {name for name, _, n, red, _, _ in estimate_factors(block, first.measurement_tests)
+              if estimable(n, red)}
+    for _attempt in range(len(chosen) + 1):
+        current, result, total, converged, it, rounds = block, first, {}, False, 0, []
+        for it in range(1, max_iterations + 1):
+            rounds = estimate_factors(current, result.measurement_tests, chosen)
+            step = {name: s for name, _, _, _, s, _ in rounds if np.isfinite(s)}
+            settled = {name: max(CONVERGED_RELATIVE, SETTLED_FRACTION / np.sqrt(2.0 * red))
+                       for name, _, _, red, s, _ in rounds if np.isfinite(s)}
+            if progress:
+                progress(f"variance components, iteration {it}: "
+                         + ", ".join(f"{k} {v:.3f}" for k, v in step.items()))
+            if all(abs(s - 1.0) < settled[k] for k, s in step.items()):
+                converged = True
+                break
+            for k, s in step.items():
+                total[k] = total.get(k, 1.0) * s
+            current = scaled(current, step)
+            result = adjust(current, calibration, options)
+        # a group whose redundancy the iteration took below the bounds was drifting (its sigma shrinking, its
+        # weight growing, its residuals going to the others): it keeps its declared sigmas and the rest start over
+        faded = {name for name, _, n, red, _, _ in rounds if name in chosen and not estimable(n, red)}
+        if not faded:
             break
-        for k, s in step.items():
-            total[k] = total.get(k, 1.0) * s
-        current = _scaled(current, result.measurement_tests, step)
-        result = adjust(current, calibration, options)
-    comps = _components(block, first.measurement_tests, total, rounds)
+        if progress:
+            progress(f"variance components: {', '.join(sorted(faded))} not estimable (the others hardly check "
+                     "them); estimated again without")
+        chosen -= faded
+    comps = _components(block, first.measurement_tests, total, rounds, chosen)
     return VarianceResult(result=result if apply else first, block=current if apply else block,
                           components=comps, iterations=it, converged=converged, applied=apply)

@@ -36,7 +36,8 @@ class Outputs:
     calibration_<camera>.json per camera; eo.csv for the iso method -- with the accepted misfits (``accepted``, a
     list of :class:`iso.commands.results.Misfit`) recorded in the files they concern, and returns the paths.
     ``summary(status)`` is the summary (Markdown), with the line ``status`` (a refusal, an accepted misfit) if given.
-    ``diagnostics``: files that show the residuals (name -> text), written even when the result is refused.
+    ``diagnostics``: files that show the residuals (name -> text), written even when the result is refused;
+    ``checks(out)``: writes the measurement checks (flagged.csv, reliability.csv), also when refused.
     ``reports``: ``[(folder, report data)]``, '' for DIR itself. ``misfits``: the solutions whose sigma0 exceeds
     the limit.
     """
@@ -46,6 +47,7 @@ class Outputs:
     diagnostics: dict = field(default_factory=dict)
     reports: list = field(default_factory=list)
     misfits: tuple = ()
+    checks: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -200,7 +202,7 @@ def _iso_outputs(result, options) -> Outputs:
     """The iso method's outputs: calibration.json (with ``--camera``, or for one camera; else one
     calibration_<camera>.json per camera) and eo.csv through :func:`iso.adjust.export.write_results`, the summary,
     the report(s), the misfit."""
-    from iso.adjust.export import summary_text, write_results
+    from iso.adjust.export import summary_text, write_checks, write_results
     from iso.commands.results import adjustment_reports, calibration_record, iso_misfit
 
     block, adjustment, camera = result.block, result.adjustment, result.camera
@@ -209,7 +211,7 @@ def _iso_outputs(result, options) -> Outputs:
 
     def write(out, accepted):
         return write_results(out, block, adjustment, camera=camera,
-                             calibration_extra=calibration_record(accepted) or None, summary=False)
+                             calibration_extra=calibration_record(accepted) or None, summary=False, checks=False)
 
     def summary(status):
         return (f"# iso calibrate --method iso: {block.config.name}\n\nOne-step integrated sensor orientation "
@@ -217,7 +219,7 @@ def _iso_outputs(result, options) -> Outputs:
                 f"{summary_text(block, adjustment, status=status)}\n```\n")
 
     return Outputs(write=write, summary=summary, reports=adjustment_reports(block, adjustment, camera),
-                   misfits=() if misfit is None else (misfit,))
+                   misfits=() if misfit is None else (misfit,), checks=lambda out: write_checks(out, block, adjustment))
 
 
 #: What ``iso calibrate`` adds to each method of :data:`iso.methods.METHODS`, by the name ``--method`` takes.
@@ -276,6 +278,8 @@ def run(args) -> int:
     atomic_write_text(out / "summary.md", summary)
     for name, text in outputs.diagnostics.items():
         atomic_write_text(out / name, text)
+    if outputs.checks is not None:
+        outputs.checks(out)
     if not refused:
         outputs.write(out, misfits)
     reports = mark_reports(outputs.reports, misfits, refused)

@@ -316,8 +316,14 @@ class Observations:
     point_id: np.ndarray
     uv_px: np.ndarray
     sigma_px: np.ndarray
+    #: The line of observations.csv each measurement was read from (None when not read from a file).
+    line: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.line is not None:
+            object.__setattr__(self, "line", _frozen_array(self.line, dtype=np.int64))
+            if len(self.line) != len(self.image_index):
+                raise InputError(f"observations.line has {len(self.line)} rows, expected {len(self.image_index)}")
         object.__setattr__(self, "image_index", _frozen_array(self.image_index, dtype=np.int64))
         object.__setattr__(self, "point_id", _frozen_array(self.point_id, dtype=object))
         object.__setattr__(self, "uv_px", _frozen_array(np.reshape(self.uv_px, (-1, 2)), shape_tail=(2,),

@@ -326,7 +326,8 @@ def _read_observations(folder: Path, config: ProjectConfig, images: Images) -> t
                 raise table.error(f"image {image_names[i]!r} observes point {point_id[i]!r} twice (first on line "
                                   f"{int(table.lines[first[pair]])})", row=i, column="point")
             first[pair] = i
-    return table, Observations(image_index=image_index, point_id=point_id, uv_px=uv, sigma_px=sigma)
+    return table, Observations(image_index=image_index, point_id=point_id, uv_px=uv, sigma_px=sigma,
+                               line=np.asarray(table.lines, dtype=np.int64))
 
 
 def load_project(folder: str | Path) -> Block:

@@ -197,7 +197,7 @@ def _record_rows(imgs, n: int):
     return None
 
 
-def adjustment_summary(result) -> dict:
+def adjustment_summary(result, block=None) -> dict:
     """What the report says about an adjustment's solve: sigma0 (the robust cost's with a kernel), chi2 and dof,
     the kernel and the plain chi2 beside it, the GNSS shifts (and drifts) with sigma (``gnss_shift``: the record of
     calibration.json), the data start (``start``: rounds, ray misfit before and after, the boresight the images
@@ -217,11 +217,11 @@ def adjustment_summary(result) -> dict:
         "gnss_shift": shifts.as_dict() if shifts is not None else None,
         "start_mode": getattr(options, "start", None), "start": getattr(result, "start", None),
         "warnings": list(getattr(result, "warnings", ()) or ()),
-        "snooping": _snooping(result), "variance": _variance(result), "reliability": _reliability(result),
+        "snooping": _snooping(result, block), "variance": _variance(result), "reliability": _reliability(result),
     })
 
 
-def _snooping(result) -> dict | None:
+def _snooping(result, block=None) -> dict | None:
     """Data snooping of an adjustment for the report: rounds, whether it ended clean, every removal."""
     from iso.adjust.export import FLAGGED_COLUMNS, flagged_rows
 
@@ -230,7 +230,7 @@ def _snooping(result) -> dict | None:
         return None
     return {"rounds": snooped.rounds, "clean": bool(snooped.clean), "stopped": snooped.stopped,
             "alpha": result.measurement_tests.alpha if result.measurement_tests is not None else None,
-            "columns": list(FLAGGED_COLUMNS), "rows": flagged_rows(result)}
+            "columns": list(FLAGGED_COLUMNS), "rows": flagged_rows(result, block)}
 
 
 def _variance(result) -> dict | None:
@@ -299,7 +299,7 @@ def comparison_report(comp, *, title: str | None = None) -> dict:
                 continue
             b, h, f, notes = adjustment_extras(label, result, block)
             if hasattr(result, "chi2"):
-                data["adjustments"][label] = adjustment_summary(result)
+                data["adjustments"][label] = adjustment_summary(result, block)
             if b is not None:
                 data["bias"][label] = clean({**b, "flight": flight})
             if h is not None:
@@ -380,7 +380,7 @@ def calibration_report(block, calibration, adjustment=None, *, reference=None, a
     if adjustment is not None:
         b, h, f, notes = adjustment_extras(calibration.method, adjustment, adjustment_block or block)
         if hasattr(adjustment, "chi2"):
-            data["adjustments"][calibration.method] = adjustment_summary(adjustment)
+            data["adjustments"][calibration.method] = adjustment_summary(adjustment, adjustment_block or block)
         if adjustment_block is not None and adjustment_block is not block:
             data["notes"].append(f"camera {block.config.cameras[0].name!r}: its {len(block.images)} images of the "
                                  f"{len(adjustment_block.images)} of the adjustment; the residuals, GNSS shifts "

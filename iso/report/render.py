@@ -21,7 +21,7 @@ SECTIONS = (("summary", "Summary"), ("warnings", "Warnings"), ("boresight", "Bor
             ("attitude", "Attitude per image"), ("error-map", "Check-point error map"),
             ("bias", "Attitude bias over time"), ("residuals", "Residuals per factor type"),
             ("snooping", "Data snooping and reliability"), ("variance", "Variance components"),
-            ("flagged", "Flagged observations"), ("notes", "Notes"))
+            ("flagged", "Large residuals (kept)"), ("notes", "Notes"))
 #: Which figures go in which section.
 SECTION_FIGURES = {"boresight": ("boresight",), "gnss-shift": ("gnss-shift",), "check-points": ("rmse",),
                    "attitude": ("attitude-phi", "attitude-omega", "attitude-kappa", "attitude-error"),
@@ -114,7 +114,9 @@ def tables(data: dict) -> dict[str, list[tuple[str, list[str], list[list[str]]]]
             rows.append([method, kind, _f(h.get("n")), _f(h.get("rms_normalized"), ".3f")])
     out["residuals"].append(("Normalised residuals per factor type", ["method", "factor", "n", "RMS(res/sigma)"],
                              rows))
-    out["flagged"].append(("Flagged observations", ["method", "kind", "image", "point", "res/sigma", "reason"],
+    out["flagged"].append(("Measurements of the final adjustment whose residual exceeds 4 sigma (kept: data snooping, "
+                           "where it ran, has removed what its test rejects)",
+                           ["method", "kind", "image", "point", "res/sigma", "reason"],
                            [[_f(f.get("method")), _f(f.get("kind")), _f(f.get("image")), _f(f.get("point")),
                              _f(f.get("normalized"), ".2f"), _f(f.get("reason"))] for f in data["flagged"]]))
     return out
@@ -252,7 +254,8 @@ def _empty_message(sid: str, data: dict) -> str | None:
     if sid == "residuals" and not data["residuals"]:
         return "No residuals: no block adjustment in this result."
     if sid == "flagged" and not data["flagged"]:
-        return "No observation flagged." if data["residuals"] else "No adjustment, so no observation to flag."
+        return ("No measurement of the final adjustment has a residual above 4 sigma." if data["residuals"]
+                else "No adjustment, so no residual to look at.")
     if sid in ("error-map", "check-points") and not any(m.get("check_points") and m["check_points"]["ids"]
                                                         for m in data["methods"]):
         return "No check point was measured."

@@ -137,7 +137,7 @@ def _image_group(block) -> str:
 #: Groups whose factor the test checks against 1 beside the doubled one: those whose redundancy numbers are large
 #: enough that sigma_of_factor (1 / sqrt(2 r)) is the factor's standard error. The INS roll and pitch of anshun (and
 #: the GCPs) have redundancy numbers of about 0.2-0.4 per measurement; their factors scatter about twice as far as
-#: sigma_of_factor says (see test_weakly_checked_groups_within_their_sigma, xfail).
+#: sigma_of_factor says: they are not estimated (iso.adjust.variance.MIN_MEAN_REDUNDANCY).
 WELL_CHECKED_MEAN_REDUNDANCY = 0.5
 
 
@@ -190,12 +190,6 @@ def test_reported_variance_components_leave_the_adjustment_alone(gnss_up_off):
     assert "not applied" in "\n".join(checks_text(r))
 
 
-@pytest.mark.xfail(strict=True, reason="iso/adjust/variance.py: a group whose redundancy falls below "
-                   "MIN_GROUP_REDUNDANCY during the iteration is frozen at its last factor but still reported "
-                   "estimated_ok (anshun seed 1: ins:roll_deg 0.654 with redundancy 18.4, ins:pitch_deg 0.706 with "
-                   "19.8); and sigma_of_factor = factor / sqrt(2 r) is the standard error only for redundancy "
-                   "numbers near 1: for the INS roll/pitch (0.2-0.4 each) the factors scatter about twice as far "
-                   "(roll -3.2 sigma here)")
 def test_weakly_checked_groups_within_their_sigma(gnss_up_off):
     _, _, r = gnss_up_off
     for c in r.variance.components:

@@ -128,9 +128,6 @@ def test_calibrate_snoops_by_default_and_lists_every_removal(project, calibrated
     assert cal["variance_components"]["applied"] is False
 
 
-@pytest.mark.xfail(strict=True, reason="iso/adjust/export.py flagged_rows writes observation_row = row + 2 (a header "
-                   "in line 1), but observations.csv may start with comment lines (iso's own project writer "
-                   "writes one): the line named is the one before the measurement")
 def test_observation_row_is_the_line_of_the_measurement(project, calibrated):
     header, rows = _table(calibrated / "flagged.csv")
     lines = _lines(project / "observations.csv")

@@ -159,9 +159,6 @@ def test_noncentrality_is_baardas_lambda0():
     assert noncentrality(0.05, 0.2, 1) == pytest.approx(7.849, abs=LAMBDA0_ATOL)  # the textbook 1.96 + 0.84
 
 
-@pytest.mark.xfail(strict=True, reason="noncentral_chi2_sf starts its Poisson series at exp(-lam/2), which "
-                   "underflows to 0 for lam > ~1490: every weight is then 0 and the function returns 0 for a "
-                   "probability of 1")
 def test_noncentral_chi2_sf_for_a_large_noncentrality():
     assert noncentral_chi2_sf(10.0, 1, 2000.0) == pytest.approx(1.0)
 
@@ -592,10 +589,6 @@ def test_a_gcp_whose_survey_is_wrong_becomes_a_check_point(planted):
     assert row[1] == "made check point" and row[5] == ""  # no line of observations.csv
 
 
-@pytest.mark.xfail(strict=True, reason="iso/adjust/reliability.py snoop(): a GCP's coordinate is demoted only in a "
-                   "round where none of its image measurements is rejected, whatever the significances: a 0.6 m "
-                   "survey error (coordinate T 36.4 on 3 dof, p 6e-8) first costs a good image measurement of that "
-                   "GCP (T 22.1 on 2 dof, p 1.6e-5), removed in round 1, before the GCP goes in round 2")
 def test_a_wrong_gcp_survey_costs_no_good_image_measurement(planted):
     block = planted[0]
     bad, j = _gcp_off(block)
@@ -604,11 +597,6 @@ def test_a_wrong_gcp_survey_costs_no_good_image_measurement(planted):
     assert not [r.row for r in s.removed if r.kind.startswith("projection") and r.point == pid]
 
 
-@pytest.mark.xfail(strict=True, reason="iso/adjust/pipeline.py adjust_checked(snoop=True, estimate_sigmas='apply'): "
-                   "the first snoop runs with the wrong declared sigmas and removes good measurements until its 5 % "
-                   "stop (52 of 1134 here); the variance components are then estimated on that trimmed block (image "
-                   "factor 1.78 +- 0.03 for a true 2.0) and the second snoop starts from it, so the good "
-                   "measurements never come back")
 def test_snooping_with_applied_sigmas_keeps_the_good_measurements(planted):
     from dataclasses import replace
 
@@ -624,10 +612,6 @@ def test_snooping_with_applied_sigmas_keeps_the_good_measurements(planted):
     assert abs(image.factor - 2.0) < 3.0 * image.sigma_of_factor, image
 
 
-@pytest.mark.xfail(strict=True, reason="iso/adjust/reliability.py snoop(): when the loop ends at max_rounds it has "
-                   "already removed the last round's measurements from `current`, so SnoopResult.block and "
-                   "original_rows are one removal ahead of SnoopResult.result (whose records then name the wrong "
-                   "rows, also through adjust_checked's mapping)")
 def test_snooping_cut_at_max_rounds_returns_the_block_it_adjusted(planted):
     block, t, rows = planted
     obs = block.observations
