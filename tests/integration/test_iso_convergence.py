@@ -116,7 +116,10 @@ def test_without_the_shift_the_gnss_offset_is_named(lever_arm_sigma_m):
 
 def test_a_clean_flight_gets_no_gnss_warning():
     settings, flight = hard_flight(1, "navigation", "strip")
-    assert calibrate_iso(flight.block, QUIET).warnings == ()
+    warnings = calibrate_iso(flight.block, QUIET).warnings
+    # the strip bias with its declared prior and the boresight may be named as weakly separated (a body-axes INS
+    # offset is a boresight); nothing about the GNSS or the priors
+    assert [w for w in warnings if not w.startswith("weak geometry:")] == []
 
 
 def _rig(seed: int, within_3_sigma: bool = True):
