@@ -48,6 +48,22 @@ def covariance_noise(cov, name: str):
     return gtsam.noiseModel.Gaussian.Covariance(c)
 
 
+def _check_covariances_2x2(cov: np.ndarray, name: str) -> None:
+    """The checks of :func:`covariance_noise` on (N, 2, 2) covariances at once (a Python check per measurement
+    was most of the graph build of a real lens): finite, symmetric, positive definite; InputError naming the first
+    measurement that is not."""
+    if not len(cov):
+        return
+    scale = np.maximum(1.0, np.abs(cov).reshape(len(cov), -1).max(axis=1))
+    finite = np.all(np.isfinite(cov.reshape(len(cov), -1)), axis=1)
+    symmetric = np.abs(cov[:, 0, 1] - cov[:, 1, 0]) <= 1e-12 * scale
+    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+    definite = (cov[:, 0, 0] > 0) & (det > 0)
+    for ok, what in ((finite, "is not finite"), (symmetric, "is not symmetric"), (definite, "is not positive definite")):
+        if not ok.all():
+            raise InputError(f"{name} of observation {int(np.flatnonzero(~ok)[0])} {what}", column=name)
+
+
 def _vec3(x, name: str) -> np.ndarray:
     v = np.asarray(x, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
@@ -158,6 +174,7 @@ def projection_factors(image_index, point_index, uv_px, sigma_px, calibrations, 
         cov = np.asarray(cov_px2, dtype=float)
         if cov.shape != (n, 2, 2):
             raise InputError(f"cov_px2 must have shape ({n}, 2, 2), got {cov.shape}", column="cov_px2")
+        _check_covariances_2x2(cov, "cov_px2")
         sig = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
     else:
         if sigma_px is None:
@@ -194,7 +211,7 @@ def projection_factors(image_index, point_index, uv_px, sigma_px, calibrations, 
     for r in range(n):
         s = sig_list[r]
         if cov is not None:
-            model = _robust(covariance_noise(cov[r], f"cov_px2 of observation {r}"), robust, robust_threshold_px, s)
+            model = _robust(gtsam.noiseModel.Gaussian.Covariance(cov[r]), robust, robust_threshold_px, s)  # checked
         else:
             model = models.get(s)
             if model is None:

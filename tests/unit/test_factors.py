@@ -152,6 +152,23 @@ def test_projection_per_observation_sigmas_and_covariances():
     assert g.at(0).error(v) == pytest.approx(0.5 * (1 / 0.25 + 1 / 1.0), rel=1e-9)
 
 
+@pytest.mark.parametrize("bad, what", [(lambda c: c.__setitem__((2, 0, 0), np.nan), "of observation 2 is not finite"),
+                                       (lambda c: c.__setitem__((1, 0, 1), 0.1), "of observation 1 is not symmetric"),
+                                       (lambda c: c.__setitem__((2, 1, 1), -1.0),
+                                        "of observation 2 is not positive definite"),
+                                       (lambda c: c.__setitem__((0, slice(None), slice(None)), [[1.0, 2.0], [2.0, 1.0]]),
+                                        "of observation 0 is not positive definite")])
+def test_projection_covariances_are_checked_all_at_once(bad, what):
+    """The (N, 2, 2) pixel covariances are checked together (no Python check per measurement), naming the first
+    measurement whose covariance cannot be one."""
+    rng = np.random.default_rng(24)
+    _, _, X, v, uv = scene(rng, 3)
+    cov = np.array([[[0.25, 0.05], [0.05, 1.0]]] * 3)
+    bad(cov)
+    with pytest.raises(InputError, match=what):
+        projection_factors(np.zeros(3, dtype=int), np.arange(3), uv, None, gtsam.Cal3DS2(*CAL), cov_px2=cov)
+
+
 @pytest.mark.parametrize("kernel", ["huber", "cauchy"])
 def test_projection_robust_kernel_threshold_in_pixels(kernel):
     rng = np.random.default_rng(23)
