@@ -59,7 +59,8 @@ def _check_covariances_2x2(cov: np.ndarray, name: str) -> None:
     symmetric = np.abs(cov[:, 0, 1] - cov[:, 1, 0]) <= 1e-12 * scale
     det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
     definite = (cov[:, 0, 0] > 0) & (det > 0)
-    for ok, what in ((finite, "is not finite"), (symmetric, "is not symmetric"), (definite, "is not positive definite")):
+    checks = ((finite, "is not finite"), (symmetric, "is not symmetric"), (definite, "is not positive definite"))
+    for ok, what in checks:
         if not ok.all():
             raise InputError(f"{name} of observation {int(np.flatnonzero(~ok)[0])} {what}", column=name)
 

@@ -156,7 +156,8 @@ def test_projection_per_observation_sigmas_and_covariances():
                                        (lambda c: c.__setitem__((1, 0, 1), 0.1), "of observation 1 is not symmetric"),
                                        (lambda c: c.__setitem__((2, 1, 1), -1.0),
                                         "of observation 2 is not positive definite"),
-                                       (lambda c: c.__setitem__((0, slice(None), slice(None)), [[1.0, 2.0], [2.0, 1.0]]),
+                                       (lambda c: c.__setitem__((0, slice(None), slice(None)),
+                                                                [[1.0, 2.0], [2.0, 1.0]]),
                                         "of observation 0 is not positive definite")])
 def test_projection_covariances_are_checked_all_at_once(bad, what):
     """The (N, 2, 2) pixel covariances are checked together (no Python check per measurement), naming the first
