@@ -68,7 +68,7 @@ def run(args) -> int:
         write_results(out, block, result, calibration_extra=calibration_record(misfits) or None, status=status)
     reports = mark_reports(adjustment_reports(block, result), misfits, refused)
     for folder, data in reports:
-        write_report(out / folder, data, figures=not args.no_figures)
+        write_report(out / folder, data, figures=not args.no_figures, progress=None if args.quiet else "iso adjust")
     cameras = block.config.cameras
     if len(cameras) > 1:
         where = ", ".join(f"{folder}/report.html" for folder, _ in reports)

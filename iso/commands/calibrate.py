@@ -284,7 +284,8 @@ def run(args) -> int:
         outputs.write(out, misfits)
     reports = mark_reports(outputs.reports, misfits, refused)
     for folder, data in reports:
-        write_report(out / folder, data, figures=not args.no_figures)
+        quiet = getattr(args, "iso_quiet", False) if args.method == "iso" else False
+        write_report(out / folder, data, figures=not args.no_figures, progress=None if quiet else "iso calibrate")
     print(summary, end="")
     if refused:
         raise refusal(misfits, out, ["summary.md"] + [str(Path(folder) / "report.html") for folder, _ in reports])

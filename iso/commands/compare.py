@@ -192,7 +192,7 @@ def run(args) -> int:
     if not refused:
         write_check_points_csv(out / "check_points.csv", rows)
     reports = mark_reports([("", comparison_report(comp))], misfits, refused)
-    write_report(out, reports[0][1], figures=not args.no_figures)
+    write_report(out, reports[0][1], figures=not args.no_figures, progress=None if args.quiet else "iso compare")
     print(format_table(comp, misfits, refused))
     if refused:
         raise refusal(misfits, out, ["report.html"])

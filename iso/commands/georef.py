@@ -56,7 +56,7 @@ def run(args) -> int:
     truth = read_truth(args.project, block)  # a simulated project: its true attitudes are the reference
     reference = None if truth is None else ("truth", truth.R_c2l, truth.C_l)
     write_report(out, georef_report(block, calibration, eo, errors, reference=reference),
-                 figures=not args.no_figures)
+                 figures=not args.no_figures, progress=None if args.quiet else "iso georef")
     if args.ply:
         from iso.report.scene import export_ply
 

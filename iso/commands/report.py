@@ -16,7 +16,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from iso.report import render_report
 
-    paths = render_report(args.result_dir, figures=not args.no_figures)
+    paths = render_report(args.result_dir, figures=not args.no_figures, progress="iso report")
     n_fig = sum(1 for k in paths if k.startswith("figure:"))
     print(f"wrote {paths['html']}, {paths['md']} and {n_fig} figure(s)")
     return 0

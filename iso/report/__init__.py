@@ -24,9 +24,18 @@ __all__ = ["FORMAT", "calibration_report", "comparison_report", "georef_report",
            "render_report", "write_report"]
 
 
-def write_report(out_dir, data: dict, *, figures: bool = True) -> dict[str, Path]:
+def _announcer(label: str | None):
+    if not label:
+        return None
+    import sys
+
+    return lambda text: print(f"{label}: {text}", file=sys.stderr, flush=True)
+
+
+def write_report(out_dir, data: dict, *, figures: bool = True, progress: str | None = None) -> dict[str, Path]:
     """Write the report of ``data`` into ``out_dir`` (created if needed). Returns {kind: path} for 'json', 'md',
-    'html' and one 'figure:<id>' per figure. ``figures=False`` skips the figures (no matplotlib)."""
+    'html' and one 'figure:<id>' per figure. ``figures=False`` skips the figures (no matplotlib). ``progress``: a
+    label (e.g. 'iso compare') under which each figure is announced on stderr while it is drawn; None: silent."""
     from iso.report.render import html_page, markdown
 
     out = Path(out_dir)
@@ -38,7 +47,7 @@ def write_report(out_dir, data: dict, *, figures: bool = True) -> dict[str, Path
     if figures:
         from iso.report.figures import render_all
 
-        pngs = render_all(data)
+        pngs = render_all(data, _announcer(progress))
         fdir = out / "figures"
         fdir.mkdir(exist_ok=True)
         for fid, png in pngs.items():
@@ -73,6 +82,7 @@ def read_report_data(result_dir) -> dict:
     return data
 
 
-def render_report(result_dir, *, figures: bool = True) -> dict[str, Path]:
-    """Make report.md, report.html and the figures again from ``result_dir/report.json``."""
-    return write_report(result_dir, read_report_data(result_dir), figures=figures)
+def render_report(result_dir, *, figures: bool = True, progress: str | None = None) -> dict[str, Path]:
+    """Make report.md, report.html and the figures again from ``result_dir/report.json`` (``progress`` as in
+    :func:`write_report`)."""
+    return write_report(result_dir, read_report_data(result_dir), figures=figures, progress=progress)

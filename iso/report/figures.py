@@ -297,11 +297,19 @@ FIGURES = (
 )
 
 
-def render_all(data: dict) -> dict[str, bytes]:
-    """Every figure the data allow: {figure id: PNG bytes}."""
+def render_all(data: dict, progress=None) -> dict[str, bytes]:
+    """Every figure the data allow: {figure id: PNG bytes}. ``progress(text)``: told before each figure is drawn
+    and once at the end, with the time taken."""
+    import time
+
     out = {}
-    for fid, _, fn in FIGURES:
+    t0 = time.perf_counter()
+    for k, (fid, _, fn) in enumerate(FIGURES, start=1):
+        if progress:
+            progress(f"drawing figure {k}/{len(FIGURES)}: {fid}")
         png = fn(data)
         if png:
             out[fid] = png
+    if progress:
+        progress(f"{len(out)} figures drawn in {time.perf_counter() - t0:.1f} s")
     return out

@@ -244,3 +244,17 @@ def test_a_refused_report_says_so_first(tmp_path, comparison):
     md = write_report(tmp_path / "accepted", accepted, figures=False)["md"].read_text(encoding="utf-8")
     assert not accepted["title"].startswith("REFUSED") and "MISFIT ACCEPTED" in md
     assert "misfit accepted: sigma0 8.11 > 5" in md
+
+
+def test_figures_are_announced_while_drawn(tmp_path, comparison, capsys):
+    """With a progress label each figure is announced on stderr before it is drawn, and the total time at the
+    end; without one, nothing is written to stderr."""
+    paths = write_report(tmp_path / "a", comparison_report(comparison), progress="iso compare")
+    lines = capsys.readouterr().err.splitlines()
+    drawn = sum(1 for k in paths if k.startswith("figure:"))
+    assert drawn >= 3
+    announced = [ln for ln in lines if ln.startswith("iso compare: drawing figure ")]
+    assert len(announced) >= drawn and announced[0].startswith("iso compare: drawing figure 1/")
+    assert lines[-1].startswith(f"iso compare: {drawn} figures drawn in ")
+    write_report(tmp_path / "b", comparison_report(comparison))
+    assert capsys.readouterr().err == ""
