@@ -119,7 +119,11 @@ class _Dims:
         """Rows of ``keys`` in a matrix whose key blocks start at ``at``."""
         if not keys:
             return np.zeros(0, dtype=int)
-        return np.concatenate([np.arange(at[k], at[k] + d) for k, d in zip(keys, self(keys))])
+        rows = []
+        for k, d in zip(keys, self(keys)):
+            a = at[k]
+            rows.extend(range(a, a + d))
+        return np.array(rows, dtype=np.int64)
 
     def offsets(self, keys) -> dict:
         start = np.concatenate([[0], np.cumsum(self(keys))]).astype(int)
@@ -255,7 +259,12 @@ def recover_joint(bayes_tree, values, groups, extra=()) -> list:
             cov_Fr = A @ cov_rr[:n_sep, :]
             cov_FF = Rinv_n @ Rinv_n.T + cov_Fr[:, :n_sep] @ A.T
             keys = keep + rest
-            cov = np.block([[cov_FF, cov_Fr], [cov_Fr.T, cov_rr]])
+            nf = cov_FF.shape[0]
+            cov = np.empty((nf + cov_rr.shape[0],) * 2)  # np.block, without its per-call overhead
+            cov[:nf, :nf] = cov_FF
+            cov[:nf, nf:] = cov_Fr
+            cov[nf:, :nf] = cov_Fr.T
+            cov[nf:, nf:] = cov_rr
         at = dims.offsets(keys)
         mine = targets.get(cid, ())
         if mine:
