@@ -26,6 +26,16 @@ residuals) is reported beside it.
 
     python3 scripts/bench_adjust.py [--sizes 100,400] [--seed 1] [--methods ceres,gtsam,iso] [--json FILE]
                                     [--repeat N] [--iso-timeout S] [--preset NAME] [--profile]
+                                    [--lens undistorted|preset|real[,...]]
+
+``--lens`` (``bench_common.LENSES``; several, comma-separated, run one after the other) gives the simulated camera
+no distortion (``undistorted``, the default), the preset's own lens (``preset``: uav-rtk's k1 = -0.03, k2, p1, p2,
+k3 = 0, what the benchmark used before this option), or a real lens with k3 and tangential distortion, the size of
+a DJI Zenmuse P1's (``real``: k1 = -0.05, k2 = 0.02, k3 = -0.003, p1 = 3e-4, p2 = -2e-4), which ISO takes as
+undistorted pixels with their own covariance (``Camera.calibration_for_graph``; GTSAM's plain BA the same way)
+and Ceres with the same model (COLMAP FULL_OPENCV, k4 = k5 = k6 = 0; OPENCV when k3 = 0). Every row carries its
+``lens``, and a check that the two models agree: Ceres' cost at the true parameters against the noise-only cost
+``1/2 sum |uv - uv_true|^2`` (``truth_check``; relative difference ~1e-13 when they agree).
 
 Prints a Markdown table (for the README) on stdout; ``--json`` writes every number. ``--profile`` also runs the
 ISO calibration under cProfile and reports where its time goes. Needs pycolmap for the baseline (the ``bench``
@@ -165,15 +175,28 @@ def _best(runs: list[dict]) -> dict:
     return best
 
 
+def lens_check(flight, problem) -> dict:
+    """Ceres' cost at the true parameters against the noise-only cost (``bench_common.truth_check``), or why
+    there is none."""
+    try:
+        return bc.truth_check(flight, problem)
+    except ImportError as exc:
+        return {"error": f"not installed: {exc.name or exc}"}
+
+
 def bench_size(n_images: int, seed: int, methods, preset: str, obs_per_image: int, profile: bool,
-               repeat: int = 1, iso_timeout_s: float = ISO_TIMEOUT_S) -> dict:
+               repeat: int = 1, iso_timeout_s: float = ISO_TIMEOUT_S, lens: str = bc.DEFAULT_LENS) -> dict:
     t0 = time.perf_counter()
-    flight = bc.simulated_flight(n_images, seed, preset=preset, obs_per_image=obs_per_image)
+    flight = bc.simulated_flight(n_images, seed, preset=preset, obs_per_image=obs_per_image, lens=lens)
     problem = bc.ba_problem(flight.block)
     t_sim = time.perf_counter() - t0
-    row = {"requested_images": n_images, "images": problem.n_images, "points": problem.n_points,
+    cam = problem.camera
+    row = {"lens": lens, "requested_images": n_images, "images": problem.n_images, "points": problem.n_points,
            "observations": problem.n_observations, "gcps": int(problem.constant.sum()),
-           "obs_per_image": problem.n_observations / problem.n_images, "simulate_s": t_sim}
+           "obs_per_image": problem.n_observations / problem.n_images, "simulate_s": t_sim,
+           "distortion": {k: getattr(cam, k) for k in ("k1", "k2", "k3", "p1", "p2")}}
+    if "ceres" in methods:
+        row["truth_check"] = lens_check(flight, problem)
     with tempfile.TemporaryDirectory(prefix="iso-bench-") as tmp:
         workdir = Path(tmp)
         problem_file = workdir / "problem.pkl"
@@ -187,8 +210,8 @@ def bench_size(n_images: int, seed: int, methods, preset: str, obs_per_image: in
             for method in methods:
                 timeout = iso_timeout_s if method == "iso" else CHILD_TIMEOUT_S
                 runs[method].append(run_child(method, problem_file, workdir, profile and method == "iso", timeout))
-                print(f"[bench] {n_images} images, {method}: {_brief(runs[method][-1])}", file=sys.stderr,
-                      flush=True)
+                print(f"[bench] {n_images} images, {lens} lens, {method}: {_brief(runs[method][-1])}",
+                      file=sys.stderr, flush=True)
         for method in methods:
             row[method] = _best(runs[method])
     row["wall_s"] = time.perf_counter() - t0
@@ -244,10 +267,10 @@ def _times(row, method, keys) -> str:
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| images | obs. | points | Ceres build + solve, s (iter.) | GTSAM BA build + solve, s (iter.) "
+        "| lens | images | obs. | points | Ceres build + solve, s (iter.) | GTSAM BA build + solve, s (iter.) "
         "| GTSAM/Ceres solve | ISO build + solve + marginal, s (iter.) | **ISO/Ceres** | marginal/solve "
         "| ISO whole call, s (/Ceres) |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         share = r.get("marginal_over_solve")
@@ -255,15 +278,17 @@ def markdown(rows: list[dict]) -> str:
         if _ok(r, "iso") and "timed_out_s" in r["iso"]:
             call = f"> {r['iso']['timed_out_s']:g} (stopped after '{r['iso']['stages_done'][-1]}')"
         lines.append(
-            f"| {r['images']} | {r['observations']} | {r['points']} | {_times(r, 'ceres', ('build_s', 'solve_s'))} "
+            f"| {r.get('lens', '–')} | {r['images']} | {r['observations']} | {r['points']} "
+            f"| {_times(r, 'ceres', ('build_s', 'solve_s'))} "
             f"| {_times(r, 'gtsam', ('build_s', 'solve_s'))} | {_f(r.get('gtsam_over_ceres_solve'))}× "
             f"| {_times(r, 'iso', ('build_s', 'solve_s', 'marginal_s'))} | **{_f(r.get('iso_over_ceres'))}×** "
             f"| {_f(None if share is None else 100 * share, '{:.1f}')}% | {call} |")
     lines += [
         "",
-        "| images | final ½Σr², px²: Ceres / GTSAM BA | ISO final χ²/2 (σ0) | ISO boresight error / σ "
+        "| lens | images | final ½Σr², px²: Ceres / GTSAM BA | Ceres ½Σr² at the truth / noise − 1 "
+        "| ISO final χ²/2 (σ0) | ISO boresight error / σ "
         "| peak memory above the loaded block, MiB: Ceres / GTSAM BA / ISO | wall time of the size, s |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "|:---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         iso_cost = (f"{_cell(r, 'iso', 'final_error', '{:.1f}')} ({_cell(r, 'iso', 'sigma0', '{:.3f}')})"
@@ -273,7 +298,10 @@ def markdown(rows: list[dict]) -> str:
         costs = " / ".join(_cell(r, m, "final_cost_px2", "{:.1f}") for m in ("ceres", "gtsam"))
         peaks = " / ".join(_cell(r, m, "peak_extra_mib", "{:.0f}") for m in METHODS)
         wall = _f(r.get("wall_s"), "{:.0f}")
-        lines.append(f"| {r['images']} | {costs} | {iso_cost} | {err_text} | {peaks} | {wall} |")
+        check = r.get("truth_check") or {}
+        check_text = _f(check.get("rel_diff"), "{:.1e}") if "error" not in check else f"({check['error']})"
+        lines.append(f"| {r.get('lens', '–')} | {r['images']} | {costs} | {check_text} | {iso_cost} | {err_text} "
+                     f"| {peaks} | {wall} |")
     return "\n".join(lines)
 
 
@@ -281,8 +309,9 @@ def profile_text(row: dict) -> str:
     """The ISO profile of one size: stages, one iteration by phase and factor kind, cProfile's top functions."""
     iso = row.get("iso", {})
     if "profile" not in iso:
-        return f"\n(no ISO profile at {row['images']} images)"
-    lines = [f"\nISO profile at {row['images']} images (stage times of the run; one iteration re-measured):", ""]
+        return f"\n(no ISO profile at {row['images']} images, {row.get('lens')} lens)"
+    lines = [f"\nISO profile at {row['images']} images, {row.get('lens')} lens (stage times of the run; one "
+             "iteration re-measured):", ""]
     lines.append("stages: " + ", ".join(f"{k} {v:.3f} s" for k, v in iso.get("timing_s", {}).items()))
     b = iso.get("breakdown", {})
     if "error" in b:
@@ -328,6 +357,9 @@ def parse_args(argv):
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--preset", default=bc.DEFAULT_PRESET)
+    p.add_argument("--lens", default=bc.DEFAULT_LENS,
+                   help="comma-separated lenses of the simulated camera, each a block of its own: "
+                        + ", ".join(bc.LENSES) + " (default %(default)s; see bench_common.LENSES)")
     p.add_argument("--obs-per-image", type=int, default=bc.DEFAULT_OBS_PER_IMAGE)
     p.add_argument("--json", type=Path, help="write every number to this file")
     p.add_argument("--repeat", type=int, default=1,
@@ -351,15 +383,17 @@ def main(argv=None) -> int:
         print(f"bench_adjust: --sizes must be integers, got {args.sizes!r}", file=sys.stderr)
         return 2
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    lenses = [x.strip() for x in args.lens.split(",") if x.strip()]
     bad = [m for m in methods if m not in METHODS] + [str(n) for n in sizes if n < 4]
+    bad += [f"--lens {x}" for x in lenses if x not in bc.LENSES] + ([] if lenses else ["--lens (empty)"])
     if args.repeat < 1:
         bad.append(f"--repeat {args.repeat}")
     if bad or not sizes or not methods:
-        print(f"bench_adjust: bad --methods, --sizes or --repeat: {bad or 'empty'}", file=sys.stderr)
+        print(f"bench_adjust: bad --methods, --sizes, --lens or --repeat: {bad or 'empty'}", file=sys.stderr)
         return 2
     env = environment()
     rows = [bench_size(n, args.seed, methods, args.preset, args.obs_per_image, args.profile, args.repeat,
-                       args.iso_timeout) for n in sizes]
+                       args.iso_timeout, lens) for lens in lenses for n in sizes]
     print(markdown(rows))
     print(f"\n{env['cpus']} CPUs, load average at start {env['load_average'][0]:.2f}; gtsam {env['gtsam']}, "
           f"pycolmap {env['pycolmap']}; Ceres on {bc.NUM_THREADS} threads, GTSAM single-threaded (no TBB), "

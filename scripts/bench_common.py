@@ -41,6 +41,18 @@ GCP_HOLD_SIGMA_M = 1e-4
 DEFAULT_PRESET = "uav-rtk"
 DEFAULT_OBS_PER_IMAGE = 200
 DEFAULT_GCPS = 12
+#: Lenses of the simulated camera (``--lens``), as ``camera.*`` overrides of the simulator (iso's model:
+#: OpenCV's k1, k2, k3, p1, p2 on normalised coordinates, :mod:`iso.geometry.camera`):
+#: ``undistorted`` none; ``preset`` the preset's own lens (``uav-rtk``: k1 = -0.03, k2 = 0.01, p1 = 1e-4,
+#: p2 = -5e-5, k3 = 0: what the benchmark used before ``--lens``); ``real`` a real lens with k3 and tangential
+#: distortion, of the size a DJI Zenmuse P1 (35 mm) calibration shows. k3 != 0 takes ISO's undistorted-pixel path
+#: (``Camera.calibration_for_graph``), and Ceres a FULL_OPENCV camera.
+LENSES = {
+    "undistorted": {"k1": 0.0, "k2": 0.0, "k3": 0.0, "p1": 0.0, "p2": 0.0},
+    "preset": {},
+    "real": {"k1": -0.05, "k2": 0.02, "k3": -0.003, "p1": 3e-4, "p2": -2e-4},
+}
+DEFAULT_LENS = "preset"  # a bare run measures the block the README's table was made on
 
 
 # ------------------------------------------------------------------------------------------------ the blocks
@@ -51,15 +63,19 @@ def layout(n_images: int) -> tuple[int, int]:
 
 
 def simulated_flight(n_images: int, seed: int, *, preset: str = DEFAULT_PRESET,
-                     obs_per_image: int = DEFAULT_OBS_PER_IMAGE, gcps: int = DEFAULT_GCPS):
-    """A simulated calibration flight of about ``n_images`` images (:func:`iso.simulate.simulate`)."""
+                     obs_per_image: int = DEFAULT_OBS_PER_IMAGE, gcps: int = DEFAULT_GCPS,
+                     lens: str = DEFAULT_LENS):
+    """A simulated calibration flight of about ``n_images`` images (:func:`iso.simulate.simulate`), its camera
+    with the distortion of ``lens`` (:data:`LENSES`)."""
     from iso.simulate import apply_overrides, preset as make_preset, simulate
 
+    if lens not in LENSES:
+        raise ValueError(f"unknown lens {lens!r}; lenses are {', '.join(LENSES)}")
     strips, per_strip = layout(n_images)
     settings = apply_overrides(make_preset(preset), [
         f"plan.strips={strips}", f"plan.images_per_strip={per_strip}", "plan.cross_strips=0",
         f"points.tie_per_image={obs_per_image}", f"points.gcps={gcps}", "points.check_points=0",
-        "observations.blunder_fraction=0"])
+        "observations.blunder_fraction=0"] + [f"camera.{k}={v!r}" for k, v in LENSES[lens].items()])
     return simulate(settings, seed)
 
 
@@ -69,7 +85,7 @@ class BAProblem:
 
     Poses: ``R_k2l`` (N, 3, 3) CV camera axes to local, centres ``C_l`` (N, 3). Points: ``X_l`` (P, 3), of which
     ``constant`` (P,) marks the GCPs. Observations: ``image_index``, ``point_index`` (M,), ``uv_px`` (M, 2),
-    one ``sigma_px``. ``camera``: the block's :class:`iso.geometry.camera.Camera` (k3 = 0).
+    one ``sigma_px``. ``camera``: the block's :class:`iso.geometry.camera.Camera` (any k1, k2, k3, p1, p2).
     """
 
     camera: object
@@ -173,6 +189,10 @@ def gtsam_ba(problem: BAProblem, *, rel_tol: float = REL_TOL, max_iterations: in
              solution: bool = False) -> dict:
     """Plain LM bundle adjustment in GTSAM (built-in factors, MULTIFRONTAL_CHOLESKY, COLAMD) -> timings, cost.
 
+    A lens with k3 != 0, which ``Cal3DS2`` cannot carry, goes in as ISO's graph takes it
+    (``Camera.calibration_for_graph``): undistorted pixels with the covariance ``J Σ J^T``, whose whitened cost
+    equals the distorted one to first order in the residual.
+
     With ``solution`` the adjusted camera centres are returned too, as ``C_l`` (N, 3).
     """
     import gtsam
@@ -183,8 +203,14 @@ def gtsam_ba(problem: BAProblem, *, rel_tol: float = REL_TOL, max_iterations: in
     from iso.geometry.rotations import F_CV_PHOTO
 
     t0 = time.perf_counter()
-    graph = projection_factors(problem.image_index, problem.point_index, problem.uv_px, problem.sigma_px,
-                               problem.camera.to_cal3ds2())
+    calibration, undistort = problem.camera.calibration_for_graph()
+    if undistort is None:  # k3 = 0: Cal3DS2 carries the lens, the measured pixels go in as they are
+        graph = projection_factors(problem.image_index, problem.point_index, problem.uv_px, problem.sigma_px,
+                                   calibration)
+    else:  # k3 != 0 (Cal3DS2 has no k3): undistorted pixels with their own covariance, as ISO does
+        sig = np.full(problem.n_observations, problem.sigma_px)
+        graph = projection_factors(problem.image_index, problem.point_index, undistort(problem.uv_px), None,
+                                   calibration, cov_px2=undistort.cov_ideal_px2(problem.uv_px, sig))
     hold = gtsam.noiseModel.Isotropic.Sigma(3, GCP_HOLD_SIGMA_M)
     for j in np.flatnonzero(problem.constant):
         graph.add(gtsam.PriorFactorPoint3(point_key(int(j)), problem.X_l[j], hold))
@@ -215,16 +241,19 @@ def gtsam_ba(problem: BAProblem, *, rel_tol: float = REL_TOL, max_iterations: in
 
 # ------------------------------------------------------------------------------------ Ceres through pycolmap
 def reconstruction(problem: BAProblem):
-    """The problem as a ``pycolmap.Reconstruction`` (OPENCV camera = Cal3DS2 without skew), and the ids of
-    its constant (GCP) points."""
+    """The problem as a ``pycolmap.Reconstruction``, and the ids of its constant (GCP) points.
+
+    The camera has iso's distortion model (OpenCV's on normalised coordinates): COLMAP's OPENCV camera (fx, fy,
+    cx, cy, k1, k2, p1, p2 = Cal3DS2 without skew) when k3 = 0, else FULL_OPENCV (... p1, p2, k3, k4, k5, k6
+    with the rational k4 = k5 = k6 = 0). Pixels: iso's keypoints and principal point go in unshifted (iso has
+    (0, 0) at the centre of the top-left pixel, COLMAP (0.5, 0.5)); the model is ``u = f xd + cx``, so the
+    residuals are those of iso's convention (the smoke test checks them at the truth against the noise).
+    """
     import pycolmap
     import pycolmap.pyceres  # noqa: F401  (the enums of pycolmap's own Ceres)
 
-    cam = problem.camera
     rec = pycolmap.Reconstruction()
-    rec.add_camera_with_trivial_rig(pycolmap.Camera(
-        model="OPENCV", width=cam.width_px, height=cam.height_px, camera_id=1,
-        params=[cam.focal_px, cam.focal_px, cam.cx_px, cam.cy_px, cam.k1, cam.k2, cam.p1, cam.p2]))
+    rec.add_camera_with_trivial_rig(colmap_camera(problem.camera))
     order = np.argsort(problem.image_index, kind="stable")
     starts = np.searchsorted(problem.image_index[order], np.arange(problem.n_images + 1))
     # point2D index of each observation within its image
@@ -245,6 +274,49 @@ def reconstruction(problem: BAProblem):
                                 for r in rows])
         point_ids[j] = rec.add_point3D(problem.X_l[j], track)
     return rec, point_ids
+
+
+def colmap_camera(cam):
+    """``pycolmap.Camera`` (id 1) of an iso :class:`~iso.geometry.camera.Camera`: OPENCV, or FULL_OPENCV if k3 != 0."""
+    import pycolmap
+
+    params = [cam.focal_px, cam.focal_px, cam.cx_px, cam.cy_px, cam.k1, cam.k2, cam.p1, cam.p2]
+    model = "OPENCV"
+    if cam.k3 != 0.0:
+        model, params = "FULL_OPENCV", params + [cam.k3, 0.0, 0.0, 0.0]
+    return pycolmap.Camera(model=model, width=cam.width_px, height=cam.height_px, camera_id=1, params=params)
+
+
+def truth_problem(flight, problem: BAProblem) -> BAProblem:
+    """``problem`` with the true poses and points of ``flight`` as its values (for a cost at the truth)."""
+    import dataclasses
+
+    from iso.geometry.rotations import F_CV_PHOTO
+
+    truth = flight.truth
+    block = flight.block
+    pid = np.asarray(block.observations.point_id).astype(str)
+    ids = np.unique(pid)  # the order of ba_problem's points
+    xyz_of = dict(zip(np.asarray(truth.point_ids).astype(str).tolist(), np.asarray(truth.point_xyz_l)))
+    X = np.array([xyz_of[i] for i in ids.tolist()])
+    return dataclasses.replace(problem, R_k2l=np.asarray(truth.R_c2l) @ F_CV_PHOTO, C_l=np.asarray(truth.C_l, float),
+                               X_l=X)
+
+
+def noise_cost_px2(flight) -> float:
+    """``1/2 sum |uv - uv_true|^2`` of the block's observations (px^2): the cost of any solver at the truth."""
+    roles = flight.block.observation_role()
+    keep = roles != "check"
+    d = np.asarray(flight.block.observations.uv_px)[keep] - np.asarray(flight.truth.uv_px)[keep]
+    return 0.5 * float(np.sum(d * d))
+
+
+def truth_check(flight, problem: BAProblem) -> dict:
+    """Ceres' cost at the true parameters (no iteration) against the noise-only cost: equal to rounding if
+    Ceres' camera model and pixel convention are iso's (a distortion term or a 0.5 px shift would show)."""
+    noise = noise_cost_px2(flight)
+    at_truth = ceres_ba(truth_problem(flight, problem), max_iterations=0)["initial_cost_px2"]
+    return {"ceres_cost_at_truth_px2": at_truth, "noise_cost_px2": noise, "rel_diff": at_truth / noise - 1.0}
 
 
 def ceres_ba(problem: BAProblem, *, rel_tol: float = REL_TOL, max_iterations: int = MAX_ITERATIONS,

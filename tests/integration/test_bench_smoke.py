@@ -1,9 +1,11 @@
 """Smoke run of scripts/bench_adjust.py and scripts/bench_common.py on a ~20-image block (seconds).
 
-Skipped without pycolmap (the benchmark's baseline, not a dependency of iso). Checks that the Ceres and GTSAM
-plain bundle adjustments see the same problem (same initial cost), reach the same minimum, that the minimum is
-what the simulated pixel noise predicts, that the adjusted cameras are near the truth, and that the script runs
-its solver processes and prints its table.
+Skipped without pycolmap (the benchmark's baseline, not a dependency of iso). For each lens of the benchmark
+(``--lens``: none, and a real one with k3 and tangential distortion), checks that Ceres' camera is iso's (its cost
+at the true parameters is the noise-only cost), that the Ceres and GTSAM plain bundle adjustments see the same
+problem (same initial cost), reach the same minimum, that the minimum is what the simulated pixel noise predicts,
+that the adjusted cameras are near the truth, and that the script runs its solver processes on both lenses and
+prints its table.
 """
 
 import json
@@ -23,8 +25,16 @@ import bench_common as bc  # noqa: E402
 
 N_IMAGES = 20
 SEED = 3
-#: Same problem, same initial values: the two costs at the start agree to rounding.
-SAME_START_REL = 1e-9
+#: Lenses checked: none (Ceres OPENCV, GTSAM Cal3DS2) and a real one with k3 (Ceres FULL_OPENCV, GTSAM on
+#: undistorted pixels with their own covariance).
+LENSES = ("undistorted", "real")
+#: Same problem, same initial values: the two costs at the start agree to rounding; with k3 GTSAM's whitened cost
+#: of undistorted pixels equals the distorted one to first order only, and the start has residuals of hundreds
+#: of pixels (4.4e-4 measured).
+SAME_START_REL = {"undistorted": 1e-9, "real": 2e-3}
+#: Ceres' cost at the true parameters against the noise-only cost 1/2 sum |uv - uv_true|^2: equal to rounding
+#: (~1e-13 measured) when Ceres' distortion model and pixel convention are iso's.
+TRUTH_COST_REL = 1e-9
 #: Initial values of the ISO pipeline and of the baselines: the same formulas, equal to rounding (m and unitless).
 SAME_INIT = 1e-9
 #: Both solvers stop within REL_TOL of the minimum; their final costs agree much closer than this.
@@ -39,9 +49,14 @@ SAME_CENTRES_M = 1e-3
 TRUTH_CENTRES_M = 0.3
 
 
+@pytest.fixture(scope="module", params=LENSES)
+def lens(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def flight():
-    return bc.simulated_flight(N_IMAGES, SEED)
+def flight(lens):
+    return bc.simulated_flight(N_IMAGES, SEED, lens=lens)
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +77,30 @@ def test_problem_is_the_block(flight, problem):
     assert 150 <= problem.n_observations / problem.n_images <= 250
 
 
-def test_same_problem_same_minimum(problem, solved):
+def test_lens(lens, problem):
+    cam = problem.camera
+    distortion = {k: getattr(cam, k) for k in ("k1", "k2", "k3", "p1", "p2")}
+    assert distortion == {k: bc.LENSES[lens].get(k, 0.0) for k in distortion}
+    if lens == "real":
+        assert cam.k3 != 0.0 and cam.p1 != 0.0 and cam.p2 != 0.0
+        assert bc.colmap_camera(cam).model.name == "FULL_OPENCV"
+    else:
+        assert bc.colmap_camera(cam).model.name == "OPENCV"
+
+
+def test_ceres_camera_is_isos(flight, problem):
+    """At the true poses and points Ceres' residuals are the pixel noise alone: same distortion model, same pixel
+    convention (a 0.5 px shift of the principal point alone would add 1/2 M 0.25 px^2)."""
+    check = bc.truth_check(flight, problem)
+    assert abs(check["rel_diff"]) < TRUTH_COST_REL, check
+    assert check["noise_cost_px2"] == pytest.approx(0.5 * problem.n_observations * 2 * problem.sigma_px**2, rel=0.1)
+
+
+def test_same_problem_same_minimum(lens, problem, solved):
     ceres, gt = solved
     assert ceres["linear_solver"].endswith("SPARSE_SCHUR")
     assert ceres["threads"] == bc.NUM_THREADS
-    assert ceres["initial_cost_px2"] == pytest.approx(gt["initial_cost_px2"], rel=SAME_START_REL)
+    assert ceres["initial_cost_px2"] == pytest.approx(gt["initial_cost_px2"], rel=SAME_START_REL[lens])
     assert ceres["final_cost_px2"] == pytest.approx(gt["final_cost_px2"], rel=SAME_MINIMUM_REL)
     assert ceres["final_cost_px2"] < 1e-3 * ceres["initial_cost_px2"]
     free_points = problem.n_points - int(problem.constant.sum())
@@ -121,16 +155,28 @@ def test_script_runs(tmp_path):
         pass
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, str(SCRIPTS / "bench_adjust.py"), "--sizes", str(N_IMAGES),
-                           "--seed", str(SEED), "--methods", methods, "--json", str(out)],
+                           "--seed", str(SEED), "--methods", methods, "--lens", ",".join(LENSES),
+                           "--json", str(out)],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
-    assert "| images |" in proc.stdout
-    row = json.loads(out.read_text())["rows"][0]
-    assert row["images"] == N_IMAGES
-    for method in methods.split(","):
-        assert "error" not in row[method], row[method]
-        assert row[method]["solve_s"] > 0 and row[method]["peak_rss_mib"] > 0
-    assert row["gtsam_over_ceres_solve"] > 0
-    if "iso" in methods:
-        assert row["iso"]["observations"] == row["observations"]  # the same observations as the baseline
-        assert row["iso_over_ceres"] > 0 and row["marginal_over_solve"] >= 0
+    assert "| lens | images |" in proc.stdout
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["lens"] for r in rows] == list(LENSES)
+    for lens, row in zip(LENSES, rows):
+        assert f"| {lens} | {N_IMAGES} |" in proc.stdout
+        assert row["images"] == N_IMAGES
+        assert row["distortion"]["k3"] == bc.LENSES[lens].get("k3", 0.0)
+        assert abs(row["truth_check"]["rel_diff"]) < TRUTH_COST_REL
+        for method in methods.split(","):
+            assert "error" not in row[method], row[method]
+            assert row[method]["solve_s"] > 0 and row[method]["peak_rss_mib"] > 0
+        assert row["gtsam_over_ceres_solve"] > 0
+        if "iso" in methods:
+            assert row["iso"]["observations"] == row["observations"]  # the same observations as the baseline
+            assert row["iso_over_ceres"] > 0 and row["marginal_over_solve"] >= 0
+
+
+def test_bad_lens_refused():
+    proc = subprocess.run([sys.executable, str(SCRIPTS / "bench_adjust.py"), "--sizes", str(N_IMAGES),
+                           "--lens", "fisheye"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 2 and "--lens fisheye" in proc.stderr
