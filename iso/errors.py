@@ -74,3 +74,22 @@ class MisfitError(IsoError, RuntimeError):
     (wrong sigmas, an undeclared bias, blunders). The command refuses to write the calibration or the EO and says
     which factor type carries the misfit; the user may accept it (``--accept-misfit``). Exit code 1, not 2: the
     files are readable, their numbers do not fit together."""
+
+
+def first_failing(n: int, attempt, error: "InputError"):
+    """-> (index, error) of a row that makes ``attempt(slice)`` raise an InputError, found by bisection (for a
+    message that names the row when a vectorised step over all ``n`` rows failed with ``error``): the halves that
+    pass are skipped, and the row is tried alone for its own error (``error`` if alone it passes)."""
+    lo, hi = 0, n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            attempt(slice(lo, mid))
+            lo = mid
+        except InputError:
+            hi = mid
+    try:
+        attempt(slice(lo, lo + 1))
+    except InputError as one:
+        error = one
+    return lo, error

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError, shown
+from iso.errors import InputError, first_failing, shown
 from iso.project.csvtable import write_csv
 from iso.textio import atomic_folder, atomic_write_text, read_text
 
@@ -320,18 +320,7 @@ def _shot_heights(shots: Shots, opk_path: Path, geoid_path: Path, z_nadir_m: flo
     except InputError as err:
         if not Path(geoid_path).is_file():
             raise
-        lo, hi = 0, len(shots)  # the first shot whose prefix fails (bisection on prefixes), for the message
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            try:
-                heights(slice(lo, mid))
-                lo = mid
-            except InputError:
-                hi = mid
-        try:
-            heights(slice(lo, lo + 1))
-        except InputError as one:
-            err = one
+        lo, err = first_failing(len(shots), heights, err)  # the shot the message names
         raise InputError(f"shot {shown(shots.names[lo])}: {err.message}", file=opk_path,
                          line=None if shots.lines is None else int(shots.lines[lo])) from None
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iso.errors import InputError, shown
+from iso.errors import InputError, first_failing, shown
 from iso.geometry.convert import convention_name, convert_angles_deg, same_crs
 from iso.geometry.geodesy import crs_from_geodetic, geodetic_from_crs, parse_crs
 from iso.geometry.rotations import CONVENTION_COLUMNS, R_C2B_NADIR
@@ -105,18 +105,7 @@ def convert_table(table: AttitudeTable, to_convention: str, out_crs: str | None 
     except InputError as err:
         if table.source is None:
             raise
-        lo, hi = 0, len(table)  # the first row whose prefix fails (bisection on prefixes), for the message
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            try:
-                convert(slice(lo, mid))
-                lo = mid
-            except InputError:
-                hi = mid
-        try:
-            convert(slice(lo, lo + 1))
-        except InputError as one:
-            err = one
+        lo, err = first_failing(len(table), convert, err)  # the row the message names
         raise InputError(f"image {shown(table.image[lo])}: {err.message}", file=table.source,
                          line=None if table.lines is None else int(table.lines[lo])) from None
     return AttitudeTable(table.image, xyz_out, angles, to_convention, out_crs, dict(table.extra), table.source,

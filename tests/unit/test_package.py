@@ -92,3 +92,20 @@ def test_old_names_do_not_shadow_the_stage_packages():
 
     assert hasattr(iso.direct, "calibrate_direct") and hasattr(iso.georef, "georeference")
     assert "iso.direct" not in iso.MOVED and "iso.georef" not in iso.MOVED
+
+
+def test_first_failing_names_the_row_that_fails_and_its_own_error():
+    from iso.errors import first_failing
+
+    bad = {13, 40}
+
+    def attempt(rows):
+        hit = sorted(set(range(100)[rows]) & bad)
+        if hit:
+            raise InputError(f"row {hit[0]} cannot be converted")
+
+    try:
+        attempt(slice(None))
+    except InputError as err:
+        index, error = first_failing(100, attempt, err)
+    assert index in bad and str(error) == f"row {index} cannot be converted"
