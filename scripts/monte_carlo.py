@@ -22,7 +22,7 @@ A value outside its band is marked ``*`` (over many quantities one in twenty is,
 
 Scenarios: the simulator presets (``anshun``, ``uav-rtk``, ``survey``, ``oblique-rig``, the same flight plan and
 truth at every seed, fresh noise), and flights unlike them, drawn per seed exactly as
-``tests/integration/hard_flights.py`` draws them (a true boresight of up to 2.5 deg against an a priori 0 with
+``iso.simulate.hard`` draws them (as the convergence tests do) (a true boresight of up to 2.5 deg against an a priori 0 with
 σ 3 deg, heading, site in four UTM zones, a lever arm up to 0.5 m off, per-strip INS drift or a random walk,
 INS errors on the roll/pitch/heading angles; ``hard-mems*`` with 0.5-1 deg of MEMS attitude noise;
 ``*-offset`` with a 10 m GNSS height offset estimated as a block shift). ``--set KEY=VALUE`` changes a simulator
@@ -88,13 +88,6 @@ FAILURES_COLUMNS = ("scenario", "method", "seed", "error")
 RECORD_VERSION = 1
 
 # ------------------------------------------------------------------------------------------- scenarios
-#: The flights unlike the presets: the recipe of tests/integration/hard_flights.py, copied so that a flight of
-#: this script is that module's flight at the same seed (tests/integration/test_monte_carlo.py checks it).
-HARD_SITES = ((26.25, 105.93, "EPSG:32648"), (46.8, 8.2, "EPSG:32632"), (-33.8, 151.1, "EPSG:32756"),
-              (60.4, 10.6, "EPSG:32632"))
-HARD_BORESIGHT_MAX_DEG = 2.5
-HARD_LEVER_ARM_ERROR_MAX_M = 0.5
-HARD_LEVER_ARM_SIGMA_M = 0.3
 #: The GNSS offset of the ``*-offset`` scenarios (east, north, up, m): a flight without RTK.
 HARD_GNSS_OFFSET_M = (0.0, 0.0, 10.0)
 
@@ -104,29 +97,10 @@ def _vec(v) -> str:
 
 
 def hard_settings(seed: int, grade: str = "navigation", drift: str = "strip"):
-    """The settings of hard flight ``seed`` (the same as ``tests.integration.hard_flights.hard_settings``)."""
-    from iso.simulate import apply_overrides, preset
+    """The settings of hard flight ``seed``: :func:`iso.simulate.hard.hard_settings` (the convergence tests' own)."""
+    from iso.simulate.hard import hard_settings as recipe
 
-    rng = np.random.default_rng(10_000 + seed)
-    lat, lon, crs = HARD_SITES[int(rng.integers(len(HARD_SITES)))]
-    boresight = rng.uniform(-HARD_BORESIGHT_MAX_DEG, HARD_BORESIGHT_MAX_DEG, 3)
-    lever_error = rng.uniform(-HARD_LEVER_ARM_ERROR_MAX_M, HARD_LEVER_ARM_ERROR_MAX_M, 3)
-    heading = float(rng.uniform(0.0, 180.0))
-    name = "anshun" if grade == "navigation" else "uav-rtk"
-    overrides = [f"mount.boresight_deg={_vec(boresight)}", f"mount.lever_arm_error_m={_vec(lever_error)}",
-                 f"mount.lever_arm_sigma_m={HARD_LEVER_ARM_SIGMA_M}", f"plan.heading_deg={heading:.3f}",
-                 f"site.lat_deg={lat}", f"site.lon_deg={lon}", f"site.points_crs={crs}", f"site.output_crs={crs}",
-                 "ins.error_form=euler"]
-    if grade == "mems":
-        overrides.append(f"ins.sigma_deg={_vec(rng.uniform(0.5, 1.0, 3))}")
-    if drift == "strip":
-        offset = 0.01 if grade == "navigation" else 0.2
-        overrides += ["ins.bias_sigma_deg=0", "ins.bias_walk_deg_per_sqrt_s=0",
-                      f"ins.strip_offset_sigma_deg={_vec([offset] * 3)}"]
-    else:  # the format declares one start spread for the three axes: draw it isotropic, as declared
-        start = 0.002 if grade == "navigation" else 0.05
-        overrides.append(f"ins.bias_sigma_deg={_vec([start] * 3)}")
-    return apply_overrides(preset(name), overrides)
+    return recipe(seed, grade, drift)
 
 
 def _hard(grade: str, drift: str, offset: bool = False):

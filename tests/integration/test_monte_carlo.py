@@ -191,7 +191,7 @@ def test_run_flight_records_a_failure_instead_of_raising():
 @pytest.mark.parametrize("grade, drift", [("navigation", "strip"), ("navigation", "walk"), ("mems", "strip"),
                                           ("mems", "walk")])
 def test_hard_flights_are_those_of_the_convergence_tests(grade, drift):
-    from tests.integration.hard_flights import hard_settings
+    from iso.simulate.hard import hard_settings
 
     for seed in (0, 1, 7):
         assert mc.hard_settings(seed, grade, drift) == hard_settings(seed, grade, drift)
