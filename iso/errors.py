@@ -36,8 +36,8 @@ class IsoError(Exception):
 class InputError(IsoError, ValueError):
     """Bad input: a malformed file, an impossible value, an unknown key.
 
-    ``file``, ``line`` (1-based, as an editor counts) and ``column`` (a column name, or a key path for TOML) say
-    where; any of them may be None when it does not apply. ``str(err)`` gives one line: ``file:line: column: msg``;
+    ``file``, ``line`` (1-based, as an editor counts) and ``column`` (a column name, a key path for TOML, or a
+    command-line option such as ``--out``, shown as ``option '--out'``) say where; any of them may be None when it does not apply. ``str(err)`` gives one line: ``file:line: column: msg``;
     a message longer than :data:`MAX_MESSAGE_CHARS` is cut (values in messages go through :func:`shown`).
     """
 
@@ -61,7 +61,8 @@ class InputError(IsoError, ValueError):
         if self.column is not None:
             column = self.column if len(self.column) <= MAX_SHOWN_CHARS else (
                 f"{self.column[:MAX_SHOWN_CHARS]}... ({len(self.column) - MAX_SHOWN_CHARS} more characters)")
-            where += f"column '{column}': "
+            what = "option" if column.startswith("--") else "column"  # a command-line option is no column
+            where += f"{what} '{column}': "
         return where + self.message
 
 

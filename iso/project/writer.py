@@ -184,8 +184,8 @@ def write_project(folder: str | Path, block: Block, *, overwrite: bool = False) 
         if not folder.is_dir():
             raise InputError("exists and is not a folder", file=folder)
         if any(folder.iterdir()) and not overwrite:
-            raise InputError("folder is not empty; refusing to overwrite it (overwrite=True replaces the project "
-                             "files)", file=folder)
+            raise InputError("folder is not empty; refusing to overwrite it (--overwrite, or overwrite=True from "
+                             "Python, replaces the project files)", file=folder)
     config = block.config
     # Every file's content first (the CRS conversions may fail), then the files, each atomically: an error leaves
     # the earlier project as it was, and a kill leaves each file whole (old or new).

@@ -109,3 +109,9 @@ def test_first_failing_names_the_row_that_fails_and_its_own_error():
     except InputError as err:
         index, error = first_failing(100, attempt, err)
     assert index in bad and str(error) == f"row {index} cannot be converted"
+
+
+def test_a_command_line_option_is_called_an_option_not_a_column():
+    assert str(InputError("is required", column="--out")) == "option '--out': is required"
+    assert str(InputError("not a number", file="points.csv", line=3, column="x")) == \
+        "points.csv:3: column 'x': not a number"
