@@ -286,6 +286,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
     names = {"camera": [c.name for c in block.config.cameras], "strip": layout.strip_names.tolist(),
              "shift": [] if layout.shift_names is None else layout.shift_names.tolist()}
     labels = [lab for k, d in zip(keys, sizes) for lab in _label(names, k, d)]
+    corr = correlation(cov)
     mounts = _mounts(block, layout, state, cov_of)
     c0 = layout.cameras[0]
     boresight0 = boresight_key(c0) if layout.estimates_boresight(c0) else None
@@ -302,7 +303,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         extra["chi2_gaussian"] = chi2
         chi2 = 2.0 * float(graph.error(solution.values))
     warnings = _gnss_warnings(block, layout, arrays, start) + _prior_warnings(block, layout, state, start)
-    warnings += weak_geometry(block, labels, correlation(cov), bias)
+    warnings += weak_geometry(block, labels, corr, bias)
     clock.lap("residuals")
     tests = None
     if options.measurement_tests:
@@ -326,7 +327,7 @@ def adjust_block(block, calibration=None, options: AdjustOptions | None = None) 
         gnss_shift_m=None if shifts is None else shifts.offset_m,
         gnss_shift_cov_m2=None if shifts is None else shifts.cov_m2, gnss_shifts=shifts,
         sigma0=float(np.sqrt(chi2 / dof)), chi2=chi2, dof=dof, residuals=stats, residual_arrays=arrays,
-        correlations=(tuple(labels), correlation(cov)), trace=solution.trace, converged=solution.trace.converged,
+        correlations=(tuple(labels), corr), trace=solution.trace, converged=solution.trace.converged,
         timing_s=clock.timing, excluded=layout.excluded, n_observations=len(layout.obs_rows), pose_cov=pose_cov,
         options=options, extra=extra, warnings=tuple(warnings), start=None if start is None else start.as_dict(),
         measurement_tests=tests)

@@ -59,30 +59,15 @@ TESTED = {"projection_gcp": ("px", 2), "projection_tie": ("px", 2), "gnss": ("m"
 
 # ------------------------------------------------------------------------------------------ chi-square
 def chi2_sf(x, dof: int):
-    """P(chi2_dof > x) for integer ``dof`` >= 1, closed form (x scalar or array)."""
-    x = np.maximum(np.asarray(x, dtype=float), 0.0)
-    if x.size == 0:
-        return x.copy()
-    h = x / 2.0
-    if dof % 2 == 0:
-        term, total = np.ones_like(h), np.ones_like(h)
-        for i in range(1, dof // 2):
-            term = term * h / i
-            total = total + term
-        return np.exp(-h) * total
-    erfc = np.vectorize(math.erfc)(np.sqrt(h))
-    if dof == 1:
-        return erfc
-    term = np.sqrt(h) / math.gamma(1.5)
-    total = term.copy()
-    for i in range(1, (dof - 1) // 2):
-        term = term * h / (i + 0.5)
-        total = total + term
-    return erfc + np.exp(-h) * total
+    """P(chi2_dof > x) for integer ``dof`` >= 1, closed form (x scalar or array; :func:`_chi2_sf_scalar` on each)."""
+    x = np.asarray(x, dtype=float)
+    return np.array([_chi2_sf_scalar(v, dof) for v in x.ravel().tolist()], dtype=float).reshape(x.shape)
 
 
 def _chi2_sf_scalar(x: float, dof: int) -> float:
-    """:func:`chi2_sf` of one number, in plain floats (the quantile and non-centrality searches call it often)."""
+    """P(chi2_dof > x) of one number, in plain floats: ``exp(-x/2)`` times the Poisson sum for an even ``dof``,
+    ``erfc(sqrt(x/2))`` plus the half-integer terms for an odd one (the quantile and non-centrality searches call
+    it often)."""
     h = max(x, 0.0) / 2.0
     if dof % 2 == 0:
         term = total = 1.0
@@ -195,9 +180,6 @@ class MeasurementTests:
     def __len__(self) -> int:
         return len(self.kind)
 
-    def total_redundancy(self) -> float:
-        return float(np.nansum(self.redundancy))
-
     def per_image(self, n_images: int) -> dict:
         """Per image row: the largest MDB of its image measurements (px) and the largest boresight effect of a
         blunder of that size in them (deg); nan for an image without tested image measurements."""
@@ -280,7 +262,7 @@ def measurement_tests(block, layout, graph, spans, values, bayes_tree, lineariza
     batches: dict = {}
     for i, (A, keys, S) in enumerate(zip(A_list, layouts, blocks)):
         d_own = S.shape[0] - e_dim
-        cols, pos, own_at = [], 0, 0
+        cols, own_at = [], 0
         for k in keys:
             d = zero.at(k).size
             if k in shared_at:
@@ -288,7 +270,6 @@ def measurement_tests(block, layout, graph, spans, values, bayes_tree, lineariza
             else:
                 cols.extend(range(own_at, own_at + d))
                 own_at += d
-            pos += d
         batches.setdefault((A.shape[0], S.shape[0], d_own, tuple(cols)), []).append(i)
     for (m, dim, d_own, cols), idx in batches.items():
         idx = np.asarray(idx)
@@ -438,6 +419,15 @@ def _most_significant(score: np.ndarray, group: np.ndarray, sel: np.ndarray) -> 
     return out
 
 
+#: The kinds data snooping removes (image measurements) or demotes (GCP coordinates); GNSS/INS records it reports.
+REMOVABLE = ("projection_gcp", "projection_tie", "gcp_prior")
+
+
+def _removable(t: MeasurementTests) -> np.ndarray:
+    """(n,) bool: the rejected measurements that snooping would still remove or demote."""
+    return t.rejected & np.isin(t.kind.astype(str), REMOVABLE)
+
+
 def significance(t: MeasurementTests) -> np.ndarray:
     """-log(p value) of each measurement's test (-inf where untested), exact while the p-value is a float and by
     its asymptotic form ``T/2 - (k/2 - 1) log(T/2) + log Gamma(k/2)`` beyond: blunders of 50 sigma stay ordered."""
@@ -486,7 +476,7 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         score = significance(t)
         image_measure = t.rejected & proj
         gcp_coord = t.rejected & (kind == "gcp_prior")
-        if not image_measure.any() and not gcp_coord.any():
+        if not _removable(t).any():
             clean = True
             break
         go = (_most_significant(score, np.where(proj, t.image, -1), image_measure)
@@ -495,12 +485,9 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         # a GCP's surveyed coordinate goes when its test is more significant than that of every rejected image
         # measurement of the round (else those are the suspects); the most significant such GCP of the round
         if gcp_coord.any():
-            point_best: dict = {}
-            for n in np.flatnonzero(image_measure).tolist():
-                point_best[t.point[n]] = max(point_best.get(t.point[n], -np.inf), score[n])
             top = score[image_measure].max() if image_measure.any() else -np.inf
-            cand = [n for n in np.flatnonzero(gcp_coord).tolist() if score[n] > point_best.get(t.point[n], -np.inf)
-                    and score[n] > top]  # while blunders inflate everything, image measurements go first
+            # while blunders inflate everything, image measurements go first
+            cand = [n for n in np.flatnonzero(gcp_coord).tolist() if score[n] > top]
             if cand:
                 worst = max(cand, key=lambda n: score[n])
                 demote = [str(t.point[worst])]
@@ -526,9 +513,7 @@ def snoop(block, calibration=None, options=None, *, max_rounds: int = MAX_ROUNDS
         original_rows = original_rows[keep]
     else:  # the rounds ran out after a removal: the result must be that of the block as it now is
         result = adjust(current, calibration, options)
-        clean = not (result.measurement_tests.rejected
-                     & np.isin(result.measurement_tests.kind.astype(str), ["projection_gcp", "projection_tie",
-                                                                          "gcp_prior"])).any()
+        clean = not _removable(result.measurement_tests).any()
     t = result.measurement_tests
     flagged = tuple(_removed(rounds, t, n, current, int(t.record[n]))
                     for n in np.flatnonzero(t.rejected & np.isin(t.kind.astype(str), ["gnss", "attitude"])))

@@ -148,7 +148,7 @@ def _groups(block, tests) -> list:
         sig_p = np.full((n, 3), np.nan)
         sig_p[gcp] = np.asarray(block.points.sigma_m)[t.record[gcp]]
         out.append(("gcp", "m", sel, sig_p))
-    return out, col
+    return out
 
 
 def estimable(n: int, redundancy: float) -> bool:
@@ -159,7 +159,7 @@ def estimable(n: int, redundancy: float) -> bool:
 def estimate_factors(block, tests, only=None) -> list:
     """One round: ``[(name, unit, n, redundancy, s_g (nan if not estimable), declared median)]``; ``only``: the
     names to estimate (decided once, in the first round), or None (those :func:`estimable` now)."""
-    groups, _ = _groups(block, tests)
+    groups = _groups(block, tests)
     out = []
     e2 = tests.whitened ** 2
     r = tests.redundancy
