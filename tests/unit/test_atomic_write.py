@@ -369,23 +369,34 @@ def test_sigkill_in_the_middle_of_writing_leaves_the_earlier_results_intact(tmp_
     ids = [f"{i:06d}" for i in range(LARGE_ROWS)]
     write_csv(path, ["image", "x", "y", "z"], [ids] + [["1.0"] * LARGE_ROWS] * 3)
     before = _sha(path)
-    child = subprocess.Popen([sys.executable, "-c", _SLOW_WRITER, str(path), str(LARGE_ROWS)], cwd=ROOT,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = _read_line(child, CHILD_START_TIMEOUT_S)
-        assert line == "HALF", f"the child did not start writing: {line!r} {child.stderr.read()}"
+    def mid_write():
         temps = _temp_files(tmp_path)
         assert len(temps) == 1 and (tmp_path / temps[0]).stat().st_size > 0, "not in the middle of writing"
+
+    child = _kill_when(_SLOW_WRITER, [path, LARGE_ROWS], "HALF", CHILD_START_TIMEOUT_S, mid_write)
+    assert child.returncode == -signal.SIGKILL
+    assert _sha(path) == before
+    table = read_csv_table(path, ["image", "x", "y", "z"])
+    assert len(table) == LARGE_ROWS and np.all(table.floats("x") == 1.0)
+
+
+def _kill_when(script: str, args, ready: str, timeout_s: float, check=None) -> subprocess.Popen:
+    """Run ``python -c script args``, wait for it to print the line ``ready``, run ``check()`` (assertions about
+    the moment), SIGKILL it; the child is killed also when an assertion fails. Returns the dead child."""
+    child = subprocess.Popen([sys.executable, "-c", script, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        line = _read_line(child, timeout_s)
+        assert line == ready, f"the child did not reach {ready!r}: {line!r} {child.stderr.read()[-2000:]}"
+        if check is not None:
+            check()
         child.send_signal(signal.SIGKILL)
         child.wait(timeout=30)
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
-    assert child.returncode == -signal.SIGKILL
-    assert _sha(path) == before
-    table = read_csv_table(path, ["image", "x", "y", "z"])
-    assert len(table) == LARGE_ROWS and np.all(table.floats("x") == 1.0)
+    return child
 
 
 def _read_line(child: subprocess.Popen, timeout_s: float) -> str:
@@ -430,17 +441,7 @@ def test_sigkill_of_an_adjustment_leaves_the_earlier_results_intact(tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     earlier = {name: _sha(out / name) for name in ("eo.csv", "calibration.json")}
-    child = subprocess.Popen([sys.executable, "-c", _KILLED_ADJUSTMENT, str(FIXTURE), str(out)], cwd=ROOT,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = _read_line(child, 600.0)
-        assert line == "WRITING", f"the adjustment did not reach eo.csv: {line!r} {child.stderr.read()[-2000:]}"
-        child.send_signal(signal.SIGKILL)
-        child.wait(timeout=30)
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
+    _kill_when(_KILLED_ADJUSTMENT, [FIXTURE, out], "WRITING", 600.0)
     assert _sha(out / "eo.csv") == earlier["eo.csv"]
     # calibration.json: the earlier one, or (if the adjustment wrote it before eo.csv) the new one, whole
     assert _sha(out / "calibration.json") == earlier["calibration.json"] or read_calibration(out / "calibration.json")

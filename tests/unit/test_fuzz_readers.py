@@ -212,22 +212,20 @@ def _prepare(target: Target) -> Target:
 
 
 # ------------------------------------------------------------------------------------------------- mutators
-def _mutate_csv(rng: random.Random, name: str, data: bytes) -> fm.Mutation:
-    u = rng.random()
-    if u < 0.55:
-        return fm.csv_mutation(rng, data)
-    if u < 0.8:
-        return fm.text_mutation(rng, data, "#")
-    return fm.byte_mutation(rng, data)
+def _mixed(structured):
+    """A mutator: the format's own mutation (``structured``) 55 % of the time, a text one 25 %, bytes 20 %."""
+    def mutate(rng: random.Random, name: str, data: bytes) -> fm.Mutation:
+        u = rng.random()
+        if u < 0.55:
+            return structured(rng, data)
+        if u < 0.8:
+            return fm.text_mutation(rng, data, "#")
+        return fm.byte_mutation(rng, data)
+    return mutate
 
 
-def _mutate_toml(rng: random.Random, name: str, data: bytes) -> fm.Mutation:
-    u = rng.random()
-    if u < 0.55:
-        return fm.toml_mutation(rng, data)
-    if u < 0.8:
-        return fm.text_mutation(rng, data, "#")
-    return fm.byte_mutation(rng, data)
+_mutate_csv = _mixed(fm.csv_mutation)
+_mutate_toml = _mixed(fm.toml_mutation)
 
 
 def _mutate_by_suffix(rng: random.Random, name: str, data: bytes) -> fm.Mutation:
