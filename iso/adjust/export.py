@@ -244,18 +244,10 @@ def reliability_rows(block, result) -> list:
     t = getattr(result, "measurement_tests", None)
     if t is None:
         return []
-    n = len(block.images.ids)
-    per = t.per_image(n)
-    proj = np.char.startswith(t.kind.astype(str), "projection")
-    count = np.bincount(t.image[proj], minlength=n)
-    red = np.bincount(t.image[proj], weights=np.nanmean(t.redundancy[proj][:, :2], axis=1), minlength=n)
-    out = []
-    for i in range(n):
-        if count[i] == 0:
-            continue
-        out.append([str(block.images.ids[i]), str(int(count[i])), _fmt(red[i] / count[i]), _fmt(per["mdb_px"][i]),
-                    _fmt(per["boresight_effect_deg"][i] * 3600.0)])
-    return out
+    per = t.per_image(len(block.images.ids))
+    return [[str(block.images.ids[i]), str(int(per["measurements"][i])), _fmt(per["mean_redundancy"][i]),
+             _fmt(per["mdb_px"][i]), _fmt(per["boresight_effect_deg"][i] * 3600.0)]
+            for i in np.flatnonzero(per["measurements"] > 0).tolist()]
 
 
 def write_checks(out_dir, block, result) -> list:
@@ -301,13 +293,11 @@ def checks_text(result) -> list:
                          "(kept; see flagged.csv)")
     t = getattr(result, "measurement_tests", None)
     if t is not None:
-        proj = np.char.startswith(t.kind.astype(str), "projection")
-        unc = int((~t.controlled[proj]).sum())
-        eff = t.boresight_effect_deg[proj]
-        worst = float(np.nanmax(eff)) * 3600.0 if np.isfinite(eff).any() else float("nan")
-        lines.append(f"  reliability: {int(proj.sum())} image measurements tested, {unc} not checked by any other; "
-                     f"largest undetectable blunder moves the boresight by up to {worst:.2f} arcsec "
-                     "(reliability.csv per image)")
+        rel = t.image_summary()
+        worst = rel["max_boresight_effect_arcsec"]
+        lines.append(f"  reliability: {rel['tested']} image measurements tested, {rel['uncontrolled']} not checked by "
+                     f"any other; largest undetectable blunder moves the boresight by up to "
+                     f"{float('nan') if worst is None else worst:.2f} arcsec (reliability.csv per image)")
     variance = getattr(result, "variance", None)
     if variance is not None:
         how = ("estimated and applied" if variance.applied else

@@ -180,17 +180,40 @@ class MeasurementTests:
     def __len__(self) -> int:
         return len(self.kind)
 
+    def _images(self) -> np.ndarray:
+        return np.char.startswith(self.kind.astype(str), "projection")
+
     def per_image(self, n_images: int) -> dict:
-        """Per image row: the largest MDB of its image measurements (px) and the largest boresight effect of a
-        blunder of that size in them (deg); nan for an image without tested image measurements."""
-        proj = np.char.startswith(self.kind.astype(str), "projection")
+        """Per image row: ``measurements`` (tested image measurements), their ``mean_redundancy``, the largest
+        MDB (``mdb_px``) and the largest boresight effect of a blunder of that size (``boresight_effect_deg``); nan
+        for an image without tested image measurements."""
+        proj = self._images()
         img = self.image[proj]
+        count = np.bincount(img, minlength=n_images)
+        red = np.bincount(img, weights=np.nanmean(self.redundancy[proj][:, :2], axis=1), minlength=n_images)
         mdb = np.full(n_images, np.nan)
         eff = np.full(n_images, np.nan)
         for arr, src in ((mdb, self.mdb[proj]), (eff, self.boresight_effect_deg[proj])):
             ok = np.isfinite(src)
             np.fmax.at(arr, img[ok], src[ok])
-        return {"mdb_px": mdb, "boresight_effect_deg": eff}
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_red = np.where(count > 0, red / np.maximum(count, 1), np.nan)
+        return {"measurements": count, "mean_redundancy": mean_red, "mdb_px": mdb, "boresight_effect_deg": eff}
+
+    def image_summary(self) -> dict:
+        """The image measurements as a whole: ``tested``, ``uncontrolled`` (checked by no other), their
+        ``mean_redundancy``, the median and largest MDB (px) and the largest boresight effect (arcsec); None where
+        no value is finite."""
+        proj = self._images()
+
+        def finite(f, v, scale=1.0):
+            return float(f(v)) * scale if np.isfinite(v).any() else None
+
+        mdb, eff = self.mdb[proj], self.boresight_effect_deg[proj]
+        return {"tested": int(proj.sum()), "uncontrolled": int((~self.controlled[proj]).sum()),
+                "mean_redundancy": finite(np.nanmean, self.redundancy[proj][:, :2]),
+                "median_mdb_px": finite(np.nanmedian, mdb), "max_mdb_px": finite(np.nanmax, mdb),
+                "max_boresight_effect_arcsec": finite(np.nanmax, eff, 3600.0)}
 
 
 def _sigma_units(block, layout, kind: str, records: np.ndarray) -> np.ndarray:

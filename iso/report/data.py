@@ -247,16 +247,7 @@ def _variance(result) -> dict | None:
 
 def _reliability(result) -> dict | None:
     t = getattr(result, "measurement_tests", None)
-    if t is None:
-        return None
-    proj = np.char.startswith(t.kind.astype(str), "projection")
-    eff = t.boresight_effect_deg[proj]
-    mdb = t.mdb[proj]
-    return {"tested": int(proj.sum()), "uncontrolled": int((~t.controlled[proj]).sum()),
-            "mean_redundancy": float(np.nanmean(t.redundancy[proj][:, :2])),
-            "median_mdb_px": float(np.nanmedian(mdb)) if np.isfinite(mdb).any() else None,
-            "max_mdb_px": float(np.nanmax(mdb)) if np.isfinite(mdb).any() else None,
-            "max_boresight_effect_arcsec": float(np.nanmax(eff)) * 3600.0 if np.isfinite(eff).any() else None}
+    return None if t is None else t.image_summary()
 
 
 def mark_misfit(data: dict, status: str, items, advice: str) -> dict:
