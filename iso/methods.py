@@ -73,7 +73,7 @@ def camera_block(block, camera: str):
     of those images, the project's points, and that camera as the only one with its own mount as ``[mount]``, so
     that one-camera code applies its mount. Each image is its own exposure there (one image per exposure of one
     camera)."""
-    from iso.project.block import Images, Observations
+    from iso.project.block import Images
 
     cfg = block.config
     c = cfg.camera_index(camera)
@@ -88,8 +88,7 @@ def camera_block(block, camera: str):
     new_index = np.full(len(imgs), -1, dtype=np.int64)
     new_index[rows] = np.arange(len(rows))
     keep = new_index[obs.image_index] >= 0
-    observations = Observations(image_index=new_index[obs.image_index[keep]], point_id=obs.point_id[keep],
-                                uv_px=obs.uv_px[keep], sigma_px=obs.sigma_px[keep])
+    observations = obs.subset(keep, image_index=new_index[obs.image_index[keep]])
     config = replace(cfg, cameras=(cfg.cameras[c],), mount=cfg.mount_of(c), mounts=())
     return replace(block, config=config, images=images, observations=observations), rows
 

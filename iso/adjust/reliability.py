@@ -419,8 +419,7 @@ def _without(block, drop_rows: np.ndarray, demote_points: list):
     obs = block.observations
     keep = np.ones(len(obs), dtype=bool)
     keep[drop_rows] = False
-    obs = replace(obs, image_index=obs.image_index[keep], point_id=obs.point_id[keep], uv_px=obs.uv_px[keep],
-                  sigma_px=obs.sigma_px[keep], line=None if obs.line is None else obs.line[keep])
+    obs = obs.subset(keep)
     pts = block.points
     if demote_points:
         role = pts.role.copy()

@@ -337,6 +337,13 @@ class Observations:
     def __len__(self) -> int:
         return len(self.image_index)
 
+    def subset(self, keep, image_index=None) -> "Observations":
+        """The measurements where ``keep`` (a bool mask or row indices), with their lines; ``image_index``: new
+        image indices for them (when the images were renumbered), else their own."""
+        return Observations(image_index=self.image_index[keep] if image_index is None else image_index,
+                            point_id=self.point_id[keep], uv_px=self.uv_px[keep], sigma_px=self.sigma_px[keep],
+                            line=None if self.line is None else self.line[keep])
+
 
 @dataclass(frozen=True)
 class Block:
